@@ -1,0 +1,37 @@
+# Quick start:  make demo   (train on the embedded data, synthesize a held-out take, bake it)
+#               make test   (the whole suite on bpy 5.0.1 and bpy 4.5.15)
+# Both create their virtual environments on first use; nothing else needs installing.
+PYTHON ?= python3
+VENV ?= .venv
+VENV45 ?= .venv-bpy45
+PIP_FLAGS ?= --disable-pip-version-check -q
+
+.PHONY: demo test test-bpy50 test-bpy45 install clean
+
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/pip install $(PIP_FLAGS) "bpy==5.0.1"
+	$(VENV)/bin/pip install $(PIP_FLAGS) -e ".[test]"
+	touch $@
+
+$(VENV45)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV45)
+	$(VENV45)/bin/pip install $(PIP_FLAGS) "bpy==4.5.15"
+	$(VENV45)/bin/pip install $(PIP_FLAGS) -e ".[test]"
+	touch $@
+
+install: $(VENV)/.installed
+
+demo: $(VENV)/.installed
+	$(VENV)/bin/python -m mocap_core demo
+
+test-bpy50: $(VENV)/.installed
+	$(VENV)/bin/python -m pytest
+
+test-bpy45: $(VENV45)/.installed
+	$(VENV45)/bin/python -m pytest
+
+test: test-bpy50 test-bpy45
+
+clean:
+	rm -rf $(VENV) $(VENV45) out

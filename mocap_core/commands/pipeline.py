@@ -1,0 +1,5 @@
+"""Commands: (being written)."""
+
+
+def register(subparsers):
+    """Add this module's commands to ``subparsers``."""
