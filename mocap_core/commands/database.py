@@ -1,5 +1,157 @@
-"""Commands: (being written)."""
+"""Commands of the motion database: ``build-db``, ``info`` and ``simulate``."""
+
+import argparse
+from pathlib import Path
+
+from ..errors import MocapError
 
 
 def register(subparsers):
-    """Add this module's commands to ``subparsers``."""
+    """Add ``build-db``, ``info`` and ``simulate`` to ``subparsers``."""
+    _register_build(subparsers)
+    _register_info(subparsers)
+    _register_simulate(subparsers)
+
+
+def _register_build(subparsers):
+    parser = subparsers.add_parser(
+        "build-db",
+        help="build a motion database (sensor frames + poses) from BVH takes",
+        description="Build a motion database from BVH takes (files or folders, searched "
+        "recursively for *.bvh, *.bvh.gz, *.bvh.xz). Frame 0 is dropped when it is a synthetic "
+        "T-pose (CMU). Sensor frames are simulated per take with seed SEED + take index, unless "
+        "a sensor CSV with the same stem lies beside the BVH (take.csv next to take.bvh): that "
+        "real recording is then aligned to the mocap by the fist strike and used instead. "
+        "Prints the database summary at the end.",
+    )
+    parser.add_argument("inputs", nargs="*", type=Path, metavar="INPUT",
+                        help="BVH files or folders of BVH files")
+    parser.add_argument("--default", action="store_true",
+                        help="add the embedded default data (42 CMU takes)")
+    parser.add_argument("-o", "--output", type=Path, required=True, metavar="DB.npz",
+                        help="database file to write")
+    parser.add_argument("--fps", type=_positive_float, default=60.0,
+                        help="frame rate of the database in Hz (default 60)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="simulation seed; take i uses SEED + i (default 0)")
+    parser.add_argument("--layout", type=Path, metavar="L.json",
+                        help="sensor layout JSON (default: the 8-sensor Wii layout)")
+    parser.add_argument("--joints", type=_joint_list, metavar="J1,J2,...",
+                        help="joints of the poses (default: the default joint set)")
+    parser.add_argument("--strike-joint", default="RightHand", metavar="JOINT",
+                        help="fist joint used to align real sensor recordings (default RightHand)")
+    parser.add_argument("--no-progress", action="store_true",
+                        help="do not draw the progress bar on stderr")
+    parser.add_argument("--force", action="store_true", help="overwrite DB.npz if it exists")
+    parser.set_defaults(func=run_build)
+
+
+def _register_info(subparsers):
+    parser = subparsers.add_parser(
+        "info", help="describe a motion database file",
+        description="Print a database's frames, takes, actions (with frame counts), joints, "
+        "sensors, duration, fps and seed.",
+    )
+    parser.add_argument("database", type=Path, metavar="DB.npz", help="database file")
+    parser.add_argument("--takes", action="store_true",
+                        help="also list every take with its action, frames and sensor source")
+    parser.set_defaults(func=run_info)
+
+
+def _register_simulate(subparsers):
+    parser = subparsers.add_parser(
+        "simulate", help="simulate the sensor readings of a BVH take into a sensor CSV",
+        description="Simulate the sensor readings of a BVH take (the database's simulation: "
+        "same T-pose rule, device model and snapshot resampling) and write them as a sensor "
+        "CSV (time in s, readings in g).",
+    )
+    parser.add_argument("take", type=Path, metavar="TAKE.bvh", help="BVH take")
+    parser.add_argument("-o", "--output", type=Path, required=True, metavar="SENSORS.csv",
+                        help="sensor CSV to write")
+    parser.add_argument("--seed", type=int, default=0, help="simulation seed (default 0)")
+    parser.add_argument("--layout", type=Path, metavar="L.json",
+                        help="sensor layout JSON (default: the 8-sensor Wii layout)")
+    parser.add_argument("--fps", type=_positive_float, default=60.0,
+                        help="frame rate of the CSV in Hz (default 60)")
+    parser.add_argument("--force", action="store_true",
+                        help="overwrite SENSORS.csv if it exists")
+    parser.set_defaults(func=run_simulate)
+
+
+def _positive_float(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive number: {text!r}")
+    return value
+
+
+def _joint_list(text):
+    names = [name.strip() for name in text.split(",") if name.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError("give at least one joint name")
+    return names
+
+
+def _refuse_overwrite(path, force):
+    """MocapError if ``path`` exists and ``force`` is not set (never lose the user's data)."""
+    if path.exists() and not force:
+        raise MocapError(f"{path}: already exists (use --force to overwrite it)")
+
+
+def _load_layout(path):
+    """The sensor layout of ``path``, or the default layout when ``path`` is None."""
+    from ..sensors import SensorLayout
+
+    return SensorLayout.default() if path is None else SensorLayout.load(path)
+
+
+def run_build(args):
+    """``build-db``: build, save and summarize a database."""
+    from ..data import default_takes
+    from ..database import build_database
+
+    inputs = list(args.inputs) + (default_takes() if args.default else [])
+    if not inputs:
+        raise MocapError("build-db: give INPUT files or folders, or --default")
+    _refuse_overwrite(args.output, args.force)
+    database = build_database(inputs, fps=args.fps, seed=args.seed,
+                              layout=_load_layout(args.layout), joint_names=args.joints,
+                              progress=not args.no_progress, strike_joint=args.strike_joint)
+    database.save(args.output)
+    print(f"wrote {args.output} ({args.output.stat().st_size / 1e6:.1f} MB)")
+    print(database.summary())
+
+
+def run_info(args):
+    """``info``: print the summary of a database file."""
+    from ..database import load_database
+
+    database = load_database(args.database)
+    print(f"file:     {args.database} ({args.database.stat().st_size / 1e6:.1f} MB)")
+    print(database.summary())
+    if args.takes:
+        takes = database.metadata.get("takes", [])
+        for i, name in enumerate(database.take_names):
+            frames = database.take_slice(i)
+            source = takes[i].get("sensors", "?") if i < len(takes) else "?"
+            print(f"  {i:3d} {name:<24} {database.take_actions[i] or '(unknown)':<12} "
+                  f"{frames.stop - frames.start:6d} frames  sensors {source}")
+
+
+def run_simulate(args):
+    """``simulate``: write the simulated sensor readings of one take as a sensor CSV."""
+    from ..database import read_take
+    from ..sensorfile import write_sensor_csv
+    from ..sensors import simulate_readings
+
+    _refuse_overwrite(args.output, args.force)
+    layout = _load_layout(args.layout)
+    motion, dropped = read_take(args.take)
+    frames = simulate_readings(motion, layout, seed=args.seed, fps=args.fps)
+    times = motion.resample(args.fps).times
+    write_sensor_csv(args.output, times, frames, layout.names, overwrite=True)
+    print(f"wrote {args.output}: {len(frames)} frames at {args.fps:g} fps, "
+          f"{len(layout.names)} sensors" + (" (T-pose frame 0 dropped)" if dropped else ""))

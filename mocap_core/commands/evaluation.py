@@ -1,5 +1,168 @@
-"""Commands: (being written)."""
+"""Commands: ``evaluate`` (one model on held-out takes), ``compare`` (several models side by side,
+always with the mean-pose baseline) and ``bench`` (synthesis latency, throughput, memory)."""
+
+import json
+from pathlib import Path
+
+from ..errors import MocapError
+
+MEAN_METHOD = "mean"
 
 
 def register(subparsers):
-    """Add this module's commands to ``subparsers``."""
+    """Add ``evaluate``, ``compare`` and ``bench`` to ``subparsers``."""
+    evaluate = subparsers.add_parser(
+        "evaluate", help="evaluate a model on held-out takes (NRMS, joint angles, jitter)",
+        description="Synthesize held-out takes with MODEL and compare with the captured poses. "
+                    "BVH takes get sensors simulated with seeds 1001, 1002, ... through a "
+                    "perturbed sensor layout (mounts moved 3 cm, turned 5 deg); database takes "
+                    "use their stored readings.")
+    evaluate.add_argument("model", type=Path, metavar="MODEL.npz", help="model file")
+    _add_common(evaluate)
+    evaluate.set_defaults(func=run_evaluate)
+
+    compare = subparsers.add_parser(
+        "compare", help="compare several models side by side on the same takes",
+        description="Evaluate every MODEL on the same takes with the same simulated readings "
+                    "and print them side by side. The mean-pose baseline is always in the "
+                    "table: pass a mean model file (train --method mean) among the models, or "
+                    "--database DB.npz to fit it on the fly from that training database.")
+    compare.add_argument("models", type=Path, nargs="+", metavar="MODEL.npz", help="model files")
+    compare.add_argument("--database", type=Path, metavar="DB.npz",
+                         help="training database to fit the mean-pose baseline on, when no "
+                              "mean model is given")
+    _add_common(compare)
+    compare.set_defaults(func=run_compare)
+
+    bench = subparsers.add_parser(
+        "bench", help="measure synthesis latency, throughput, load time and memory",
+        description="Per-frame latency of synthesizer.step (median, 99th percentile), offline "
+                    "throughput of synthesizer.run, model load time and peak memory, on sensor "
+                    "frames simulated from embedded test takes.")
+    bench.add_argument("model", type=Path, metavar="MODEL.npz", help="model file")
+    bench.add_argument("--frames", type=int, default=3000,
+                       help="sensor frames to synthesize (default 3000)")
+    bench.add_argument("--json", type=Path, metavar="OUT.json", help="write the figures as JSON")
+    bench.set_defaults(func=run_bench)
+
+
+def _add_common(parser):
+    parser.add_argument("--test", type=Path, nargs="+", required=True, metavar="TEST",
+                        help="held-out BVH takes (.bvh, .bvh.gz, .bvh.xz) or databases (.npz)")
+    parser.add_argument("--seeds", type=int, default=3, metavar="N",
+                        help="number of simulation seeds (1001..1000+N; default 3)")
+    parser.add_argument("--json", type=Path, metavar="OUT.json", help="write the report as JSON")
+    parser.add_argument("--plot", type=Path, metavar="OUT.png",
+                        help="plot the per-frame error of each method over the first take")
+
+
+def _seeds(count):
+    from ..evaluation import DEFAULT_SEEDS
+
+    if count < 1:
+        raise MocapError(f"--seeds must be at least 1, got {count}")
+    return tuple(DEFAULT_SEEDS[0] + i for i in range(count))
+
+
+def _write_json(path, document):
+    try:
+        Path(path).write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
+    except OSError as error:
+        raise MocapError(f"{path}: cannot write: {error}") from None
+    print(f"wrote {path}")
+
+
+def _evaluate(packages, labels, args):
+    """Run the evaluation of ``packages`` on ``args.test``; write the plot if asked."""
+    from ..evaluation import evaluate_packages, load_test_takes, plot_frame_errors
+
+    takes = load_test_takes(args.test)
+    result = evaluate_packages(packages, takes, _seeds(args.seeds), labels=labels, progress=True)
+    if args.plot is not None:
+        plot_frame_errors(result, args.plot)
+        print(f"wrote {args.plot}")
+    return result
+
+
+def run_evaluate(args):
+    """``evaluate MODEL.npz --test TEST...``: print the report, optionally JSON and plot."""
+    from ..evaluation import format_report
+    from ..modelfile import load_model
+
+    package = load_model(args.model)
+    result = _evaluate([package], [package.method], args)
+    report = result.reports[0]
+    print(format_report(report, label=f"{package.method} ({args.model})"))
+    if args.json is not None:
+        _write_json(args.json, report)
+
+
+def fit_package(method, database, source="", **params):
+    """Fit ``method`` (a key of ``METHODS``) with ``params`` on a :class:`~mocap_core.database.
+    Database` -> :class:`~mocap_core.modelfile.ModelPackage`; ``source`` names the database file
+    in the training metadata (``seed`` and ``takes`` are kept there, see
+    :func:`~mocap_core.evaluation.training_seeds`)."""
+    from ..modelfile import ModelPackage, create_model
+
+    model = create_model(method, **params).fit(database.c, database.q, takes=database.take)
+    return ModelPackage(model=model, skeleton=database.skeleton,
+                        joint_names=list(database.joint_names), layout=database.layout,
+                        fps=database.fps,
+                        rest_root_position=database.root_position[0].astype(float),
+                        metadata={"database": str(source), "seed": int(database.seed),
+                                  "takes": list(database.take_names),
+                                  "frames": int(database.n_frames)})
+
+
+def mean_baseline(database_path):
+    """The mean-pose baseline fitted on the database file ``database_path`` -> ModelPackage."""
+    from ..database import load_database
+
+    return fit_package(MEAN_METHOD, load_database(database_path), source=database_path)
+
+
+def run_compare(args):
+    """``compare MODEL.npz... --test TEST...``: all methods side by side, mean pose included."""
+    from ..evaluation import format_comparison
+    from ..modelfile import load_model
+
+    packages = [load_model(path) for path in args.models]
+    labels = [f"{p.method} ({path.name})" for p, path in zip(packages, args.models)]
+    if not any(p.method == MEAN_METHOD for p in packages):
+        if args.database is None:
+            raise MocapError("compare always includes the mean-pose baseline: give a mean "
+                             "model file (train --method mean) or --database DB.npz")
+        packages.append(mean_baseline(args.database))
+        labels.append(f"mean ({args.database.name})")
+    _check_compatible(packages, labels)
+    result = _evaluate(packages, labels, args)
+    print(format_comparison(result.reports, labels))
+    if args.json is not None:
+        _write_json(args.json, {"seeds": list(result.reports[0]["seeds"]),
+                                "test": [str(path) for path in args.test],
+                                "results": [{"model": label, **report}
+                                            for label, report in zip(labels, result.reports)]})
+
+
+def _check_compatible(packages, labels):
+    """Every model must read the same sensors at the same rate (same readings for all)."""
+    first = packages[0]
+    for package, label in zip(packages[1:], labels[1:]):
+        if list(package.layout.names) != list(first.layout.names):
+            raise MocapError(f"{label}: sensors {', '.join(package.layout.names)} differ from "
+                             f"{labels[0]}'s ({', '.join(first.layout.names)})")
+        if abs(package.fps - first.fps) > 1e-6:
+            raise MocapError(f"{label}: {package.fps:g} fps differs from {labels[0]}'s "
+                             f"{first.fps:g} fps")
+
+
+def run_bench(args):
+    """``bench MODEL.npz``: print latency, throughput, load time and memory (and targets)."""
+    from ..bench import benchmark_model, format_benchmark
+
+    if args.frames < 10:
+        raise MocapError(f"--frames must be at least 10, got {args.frames}")
+    figures = benchmark_model(args.model, n_frames=args.frames)
+    print(format_benchmark(figures))
+    if args.json is not None:
+        _write_json(args.json, figures)

@@ -1,5 +1,248 @@
-"""Commands: (being written)."""
+"""Commands of the model: ``train`` (database -> model file) and ``synthesize`` (sensors -> BVH)."""
+
+import argparse
+import inspect
+import sys
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import MocapError
+from .database import _refuse_overwrite
+
+#: ``train`` option -> model parameter it sets (when the method has that parameter).
+TRAIN_OPTIONS = {
+    "clusters": "n_clusters",
+    "components": "n_components",
+    "neighbors": "n_neighbors",
+    "rbf_centers": "rbf_centers",
+    "regularization": "regularization",
+}
+
+#: ``synthesize`` option -> synthesizer keyword it sets.
+SYNTHESIS_OPTIONS = {"smoothing": "smoothing", "history_weight": "history_weight"}
+
+#: Relative difference of input and model frame rates above which ``synthesize`` warns.
+FPS_TOLERANCE = 0.01
 
 
 def register(subparsers):
-    """Add this module's commands to ``subparsers``."""
+    """Add ``train`` and ``synthesize`` to ``subparsers``."""
+    _register_train(subparsers)
+    _register_synthesize(subparsers)
+
+
+def _register_train(subparsers):
+    from ..modelfile import METHODS
+
+    parser = subparsers.add_parser(
+        "train", help="fit a model on a motion database and write the model file",
+        description="Fit a model (sensor frame -> pose) on every frame of a database and write "
+        "it as a model file. Methods: lle (the paper's model: LLE of the poses, Gaussian "
+        "mixture clusters, one Gaussian RBF network per cluster), pca (the same with PCA, the "
+        "paper's linear baseline), knn (nearest neighbours in sensor space), mean (the mean "
+        "pose). Options that a method does not have are refused. Prints a summary.",
+    )
+    parser.add_argument("database", type=Path, metavar="DB.npz", help="database file")
+    parser.add_argument("-o", "--output", type=Path, required=True, metavar="MODEL.npz",
+                        help="model file to write")
+    parser.add_argument("--method", choices=sorted(METHODS), default="lle",
+                        help="model to fit (default lle)")
+    parser.add_argument("--clusters", type=_positive_int, metavar="K",
+                        help="lle/pca: number of clusters (default: chosen by BIC)")
+    parser.add_argument("--components", type=_positive_int, metavar="D",
+                        help="lle/pca: embedding dimension (default 3)")
+    parser.add_argument("--neighbors", type=_positive_int, metavar="N",
+                        help="lle: LLE neighbours (default 12); knn: neighbours blended (10)")
+    parser.add_argument("--rbf-centers", type=_positive_int, metavar="M",
+                        help="lle/pca: RBF centers per cluster at most (default 200)")
+    parser.add_argument("--regularization", type=_non_negative_float, metavar="R",
+                        help="lle/pca: ridge regularization of the RBF weights (default 1e-3)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="random seed of methods that use one (default 0)")
+    parser.add_argument("--force", action="store_true", help="overwrite MODEL.npz if it exists")
+    parser.set_defaults(func=run_train)
+
+
+def _register_synthesize(subparsers):
+    parser = subparsers.add_parser(
+        "synthesize", help="synthesize a BVH from sensor frames with a model",
+        description="Run a model's online synthesizer over sensor frames, frame by frame as in "
+        "live use, and write the motion as BVH on the model's skeleton (root at the model's rest "
+        "position, frame rate of the input). SENSORS is a sensor CSV (columns reordered to the "
+        "model's layout) or a database .npz (all its frames, or one take with --take).",
+    )
+    parser.add_argument("model", type=Path, metavar="MODEL.npz", help="model file")
+    parser.add_argument("sensors", type=Path, metavar="SENSORS",
+                        help="sensor CSV (time, readings in g) or database .npz")
+    parser.add_argument("-o", "--output", type=Path, required=True, metavar="OUT.bvh",
+                        help="BVH file to write")
+    parser.add_argument("--take", metavar="NAME", help="database input: synthesize this take only")
+    parser.add_argument("--smoothing", type=_unit_interval, metavar="S",
+                        help="knn/mean: causal exponential smoothing weight in [0, 1)")
+    parser.add_argument("--history-weight", type=_unit_interval, metavar="W",
+                        help="lle/pca: weight of the quadratic history prediction (default 0.3)")
+    parser.add_argument("--force", action="store_true", help="overwrite OUT.bvh if it exists")
+    parser.set_defaults(func=run_synthesize)
+
+
+def _positive_int(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer: {text!r}")
+    return value
+
+
+def _non_negative_float(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0.0 <= value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a non-negative number: {text!r}")
+    return value
+
+
+def _unit_interval(text):
+    value = _non_negative_float(text)
+    if not value < 1.0:
+        raise argparse.ArgumentTypeError(f"must be in [0, 1): {text!r}")
+    return value
+
+
+def training_params(method, args):
+    """Model parameters from the ``train`` options; MocapError for options the method lacks."""
+    from ..modelfile import create_model
+
+    known = create_model(method).get_params()
+    params = {}
+    for option, name in TRAIN_OPTIONS.items():
+        value = getattr(args, option)
+        if value is None:
+            continue
+        if name not in known:
+            flag = "--" + option.replace("_", "-")
+            raise MocapError(f"train: {flag} does not apply to --method {method}")
+        params[name] = value
+    if "random_state" in known:
+        params["random_state"] = args.seed
+    return params
+
+
+def run_train(args):
+    """``train``: fit a model on a database file, save it, print a summary."""
+    from ..database import load_database
+    from ..modelfile import save_model
+    from .evaluation import fit_package
+
+    _refuse_overwrite(args.output, args.force)
+    params = training_params(args.method, args)
+    database = load_database(args.database)
+    start = time.perf_counter()
+    package = fit_package(args.method, database, source=args.database, **params)
+    seconds = time.perf_counter() - start
+    package.metadata.update({
+        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "fps": float(database.fps), "training_seconds": round(seconds, 3),
+        "seed": int(args.seed)})
+    save_model(args.output, package)
+    print(training_summary(package, database, args, seconds))
+
+
+def training_summary(package, database, args, seconds):
+    """One paragraph: method, frames, takes, clusters, training time, output file."""
+    model = package.model
+    text = (f"Trained {model.method} on {database.n_frames} frames of {database.n_takes} "
+            f"takes ({args.database}, {len(package.joint_names)} joints, "
+            f"{database.layout.n_channels} sensor channels) in {seconds:.1f} s")
+    if hasattr(model, "n_clusters_"):
+        how = "given" if model.n_clusters is not None else "chosen by BIC"
+        text += (f": {model.n_clusters_} clusters ({how}) of a {model.n_components}-D "
+                 f"embedding, {sum(len(rbf.centers_) for rbf in model.rbfs_)} RBF centers in all")
+    size = args.output.stat().st_size / 1e6
+    return text + f". Wrote {args.output} ({size:.1f} MB)."
+
+
+def run_synthesize(args):
+    """``synthesize``: sensor CSV or database -> synthesized BVH on the model's skeleton."""
+    from ..bvh import write_bvh
+
+    _refuse_overwrite(args.output, args.force)
+    package, frames, fps, name = _synthesis_input(args)
+    if len(frames) == 0:
+        raise MocapError(f"{args.sensors}: no sensor frames to synthesize")
+    if abs(fps - package.fps) > FPS_TOLERANCE * package.fps:
+        print(f"warning: {args.sensors} runs at {fps:g} fps, the model was trained at "
+              f"{package.fps:g} fps", file=sys.stderr)
+    synthesizer = package.model.synthesizer(**_synthesis_options(package.model, args))
+    poses = synthesizer.run(frames)
+    motion = posed_motion(package, poses, fps, name)
+    write_bvh(args.output, motion)
+    print(f"wrote {args.output}: {motion.n_frames} frames at {fps:g} fps, "
+          f"{len(package.joint_names)} joints synthesized by {package.method} from {args.sensors}")
+
+
+def _synthesis_input(args):
+    """``(package, frames (n, C) float32 g, fps, take name)`` of the ``synthesize`` input."""
+    from ..database import load_database
+    from ..modelfile import load_model
+    from ..sensorfile import read_sensor_csv
+
+    if args.sensors.suffix.lower() == ".npz":
+        database = load_database(args.sensors)
+        package = load_model(args.model, layout=database.layout)
+        frames, name = _database_frames(database, args)
+        return package, frames, database.fps, name
+    if args.take is not None:
+        raise MocapError(f"synthesize: --take needs a database input, {args.sensors} is a CSV")
+    package = load_model(args.model)
+    recording = read_sensor_csv(args.sensors, layout=package.layout)
+    steps = np.diff(recording.times)
+    fps = 1.0 / float(np.median(steps)) if len(steps) else package.fps
+    return package, recording.frames, fps, args.sensors.stem
+
+
+def _database_frames(database, args):
+    """The frames of the whole database or of the take ``args.take``, and a motion name."""
+    if args.take is None:
+        return database.c, args.sensors.stem
+    if args.take not in database.take_names:
+        raise MocapError(f"{args.sensors}: no take {args.take!r} (takes: "
+                         f"{', '.join(database.take_names)})")
+    return database.c[database.take_slice(database.take_names.index(args.take))], args.take
+
+
+def _synthesis_options(model, args):
+    """Synthesizer keywords from the options; MocapError for one the model's synthesizer lacks."""
+    accepted = inspect.signature(model.synthesizer).parameters
+    options = {}
+    for option, keyword in SYNTHESIS_OPTIONS.items():
+        value = getattr(args, option)
+        if value is None:
+            continue
+        if keyword not in accepted:
+            flag = "--" + option.replace("_", "-")
+            raise MocapError(f"synthesize: {flag} does not apply to method {model.method}")
+        options[keyword] = value
+    return options
+
+
+def posed_motion(package, poses, fps, name):
+    """A :class:`~mocap_core.motion.Motion` of the package's skeleton posed by ``poses (n, 4K)``.
+
+    Joints outside the model's ``joint_names`` stay at identity; the root sits at
+    ``package.rest_root_position`` (m) in every frame.
+    """
+    from ..motion import Motion
+    from ..quat import identity
+
+    skeleton = package.skeleton
+    rest = np.asarray(package.rest_root_position, dtype=np.float64).reshape(1, 3)
+    base = Motion(skeleton, rest, identity((1, skeleton.n_joints)), fps, name=name)
+    return base.with_pose_vectors(package.joint_names, poses,
+                                  root_positions=np.repeat(rest, len(poses), axis=0))

@@ -1,0 +1,66 @@
+"""Baking: a whole take of sensor frames synthesized straight into an action on a rig.
+
+Used by the Bake operator, the headless batch script and the benchmark. The synthesizer runs
+over the take in chunks (for progress), the poses are retargeted in one vectorized pass and keyed
+through :mod:`.keying`'s fast path.
+"""
+
+import numpy as np
+
+from ..mocap_core import quat
+from ..mocap_core.sensorfile import read_sensor_csv
+from . import keying
+from .rig import Retargeter, RigRest
+
+#: Frames synthesized between two progress reports.
+CHUNK_FRAMES = 1000
+
+
+def retargeter_for(obj, package, bone_map):
+    """A :class:`~.rig.Retargeter` from ``package``'s model skeleton to the armature ``obj``."""
+    return Retargeter(package.skeleton, package.joint_names, bone_map, RigRest.from_object(obj))
+
+
+def synthesize(package, frames, progress=None):
+    """Poses ``(n, 4K)`` for sensor ``frames (n, C)`` g with a fresh synthesizer of the model.
+
+    ``progress``: optional callable given the fraction done (0..1) after each chunk.
+    """
+    synthesizer = package.model.synthesizer()
+    frames = np.asarray(frames, dtype=np.float32)
+    poses = np.empty((len(frames), 4 * len(package.joint_names)))
+    for start in range(0, len(frames), CHUNK_FRAMES):
+        stop = min(start + CHUNK_FRAMES, len(frames))
+        poses[start:stop] = synthesizer.run(frames[start:stop])
+        if progress is not None:
+            progress(stop / len(frames))
+    return poses
+
+
+def bake_frames(obj, package, retargeter, times, frames, action_name, start_frame, scene_fps,
+                progress=None):
+    """Synthesize ``frames (n, C)`` g at ``times (n,)`` s and key them onto ``obj``.
+
+    Key ``i`` lands on scene frame ``start_frame + (t_i - t_0) * scene_fps``. Returns the new
+    action (on its own NLA track of ``obj``).
+    """
+    times = np.asarray(times, dtype=np.float64)
+    if len(times) == 0:
+        raise ValueError("the take has no frames")
+    poses = synthesize(package, frames, progress)
+    rotations = quat.make_continuous(retargeter.local_rotations(poses))
+    keys = start_frame + (times - times[0]) * scene_fps
+    return keying.bake_rotations(obj, action_name, retargeter.bone_names, keys, rotations)
+
+
+def bake_sensor_file(obj, package, bone_map, csv_path, action_name, start_frame, scene_fps,
+                     progress=None):
+    """Read the sensor CSV ``csv_path`` (in the model's layout) and bake it onto ``obj``.
+
+    Raises :class:`~mocap_core.errors.SensorFileError` naming the file for a bad file or a
+    missing sensor. Returns the new action.
+    """
+    recording = read_sensor_csv(csv_path, layout=package.layout)
+    retargeter = retargeter_for(obj, package, bone_map)
+    return bake_frames(obj, package, retargeter, recording.times, recording.frames, action_name,
+                       start_frame, scene_fps, progress)

@@ -1,0 +1,142 @@
+"""What the operators share: the settings, the loaded model, the bone map, the source."""
+
+import os
+from pathlib import Path
+
+import bpy
+
+from ...mocap_core.errors import MocapError
+from .. import runtime
+from ..rig import BoneMap
+
+
+class UserError(MocapError):
+    """Something the user has to fix (a missing file, no armature chosen...)."""
+
+
+#: Errors reported in the interface (one line) instead of a traceback.
+REPORTED_ERRORS = (MocapError, OSError, ValueError)
+
+
+def settings(context):
+    """The add-on's settings of the context's scene (``Scene.lowcost_mocap``)."""
+    return context.scene.lowcost_mocap
+
+
+def absolute(path):
+    """``path`` with Blender's ``//`` (relative to the .blend) resolved."""
+    return Path(bpy.path.abspath(path)) if path else Path()
+
+
+def model_package(context):
+    """The ModelPackage of the model file setting; UserError if none is set."""
+    path = settings(context).model.filepath
+    if not path:
+        raise UserError("choose a model file first (Model panel)")
+    return runtime.state.model(str(absolute(path)))
+
+
+def armature(context):
+    """The target armature object; UserError if none is chosen."""
+    obj = settings(context).rig.armature
+    if obj is None or obj.type != 'ARMATURE':
+        raise UserError("choose the target armature first (Rig panel)")
+    return obj
+
+
+def bone_map(context):
+    """The bone map of the Rig panel as a :class:`~..rig.BoneMap`; UserError if empty."""
+    items = settings(context).rig.bone_map
+    result = BoneMap({item.name: item.bone for item in items})
+    if not len(result):
+        raise UserError("the bone map is empty: fill it in (Rig panel, Auto-Fill)")
+    return result
+
+
+def show_bone_map(rig_settings, bone_map, joint_names):
+    """Replace the Rig panel's rows by ``joint_names`` with their bones from ``bone_map``."""
+    rig_settings.bone_map.clear()
+    for joint in joint_names:
+        item = rig_settings.bone_map.add()
+        item.name = joint
+        item.bone = bone_map.mapping.get(joint, "")
+
+
+def scene_fps(scene):
+    """The scene's frame rate in Hz."""
+    return scene.render.fps / scene.render.fps_base
+
+
+def existing_file(path, what):
+    """``path`` resolved; UserError naming ``what`` if it is empty or missing."""
+    if not path:
+        raise UserError(f"choose a {what} first")
+    resolved = absolute(path)
+    if not resolved.is_file():
+        raise UserError(f"{what} not found: {resolved}")
+    return resolved
+
+
+def take_folder(live_settings):
+    """The folder for take CSVs (created); UserError if relative to an unsaved .blend."""
+    if live_settings.take_dir.startswith("//") and not bpy.data.filepath:
+        raise UserError("save the .blend first, or choose an absolute Takes Folder")
+    folder = absolute(live_settings.take_dir)
+    os.makedirs(folder, exist_ok=True)
+    return folder
+
+
+def redraw_sidebar(context):
+    """Ask every 3D Viewport to redraw (the panels show live figures)."""
+    for window in context.window_manager.windows:
+        for area in window.screen.areas:
+            if area.type == 'VIEW_3D':
+                area.tag_redraw()
+
+
+def open_source(source_settings, package):
+    """A new (not started) SensorSource for the Source panel's choice, in the model's layout."""
+    from ...mocap_core.devices.sources import ReplaySource, SimulatedSource, WiiSource
+
+    if source_settings.kind == 'FILE':
+        path = existing_file(source_settings.sensor_file, "sensor file")
+        return ReplaySource(str(path), layout=package.layout, realtime=True)
+    if source_settings.kind == 'SIMULATED':
+        path = existing_file(source_settings.bvh_file, "BVH take")
+        return SimulatedSource(str(path), layout=package.layout, seed=source_settings.seed,
+                               fps=package.fps)
+    return WiiSource(assignment=sensor_assignment(source_settings), layout=package.layout)
+
+
+def sensor_assignment(source_settings):
+    """The Source panel's remote/accelerometer per sensor as a SensorAssignment."""
+    from ...mocap_core.devices.assignment import AssignmentEntry, SensorAssignment
+
+    if not len(source_settings.sensors):
+        raise UserError("no sensors to assign: load a model, then Scan (Source panel)")
+    return SensorAssignment(AssignmentEntry(row.name, row.remote, row.accelerometer)
+                            for row in source_settings.sensors)
+
+
+def show_default_assignment(source_settings, layout):
+    """Reset the Source panel's rows to ``layout``'s sensors with the default assignment."""
+    from ...mocap_core.devices.assignment import SensorAssignment
+
+    source_settings.sensors.clear()
+    for entry in SensorAssignment.default(layout).entries:
+        row = source_settings.sensors.add()
+        row.name = entry.sensor
+        row.remote = entry.remote
+        row.accelerometer = entry.accelerometer
+
+
+def show_sensor_status(source_settings, statuses):
+    """Copy ``SensorStatus`` objects into the Source panel's rows of the same names."""
+    rows = {row.name: row for row in source_settings.sensors}
+    for status in statuses:
+        row = rows.get(status.name)
+        if row is not None:
+            row.connected = status.connected
+            row.stale = status.stale
+            row.battery = -1.0 if status.battery is None else status.battery
+            row.rate_hz = status.rate_hz

@@ -1,0 +1,105 @@
+"""Rig operators: bone map auto-fill, presets, and the model's own skeleton as an armature."""
+
+import bpy
+from bpy.props import StringProperty
+
+from ..rig import BoneMap, build_armature
+from .common import (REPORTED_ERRORS, absolute, armature, bone_map, model_package, settings,
+                     show_bone_map)
+
+
+class MOCAP_OT_bone_map_auto(bpy.types.Operator):
+    """Fill the bone map from the rig's bone names (CMU, Mixamo, Rigify, .L/.R, _l/_r, ...)"""
+
+    bl_idname = "mocap.bone_map_auto"
+    bl_label = "Auto-Fill"
+
+    def execute(self, context):
+        try:
+            package = model_package(context)
+            obj = armature(context)
+        except REPORTED_ERRORS as error:
+            self.report({'ERROR'}, str(error))
+            return {'CANCELLED'}
+        result = BoneMap.auto_fill(package.joint_names, [bone.name for bone in obj.data.bones])
+        show_bone_map(settings(context).rig, result, package.joint_names)
+        self.report({'INFO'}, f"mapped {len(result)} of {len(package.joint_names)} joints")
+        return {'FINISHED'}
+
+
+class MOCAP_OT_bone_map_save(bpy.types.Operator):
+    """Save the bone map as a preset (.json)"""
+
+    bl_idname = "mocap.bone_map_save"
+    bl_label = "Save Preset"
+
+    filepath: StringProperty(subtype='FILE_PATH')
+    filter_glob: StringProperty(default="*.json", options={'HIDDEN'})
+
+    def invoke(self, context, event):
+        self.filepath = settings(context).rig.preset_path or "bone_map.json"
+        context.window_manager.fileselect_add(self)
+        return {'RUNNING_MODAL'}
+
+    def execute(self, context):
+        try:
+            bone_map(context).save(absolute(self.filepath))
+        except REPORTED_ERRORS as error:
+            self.report({'ERROR'}, str(error))
+            return {'CANCELLED'}
+        settings(context).rig.preset_path = self.filepath
+        return {'FINISHED'}
+
+
+class MOCAP_OT_bone_map_load(bpy.types.Operator):
+    """Load a bone map preset (.json)"""
+
+    bl_idname = "mocap.bone_map_load"
+    bl_label = "Load Preset"
+
+    filepath: StringProperty(subtype='FILE_PATH')
+    filter_glob: StringProperty(default="*.json", options={'HIDDEN'})
+
+    def invoke(self, context, event):
+        context.window_manager.fileselect_add(self)
+        return {'RUNNING_MODAL'}
+
+    def execute(self, context):
+        rig_settings = settings(context).rig
+        try:
+            loaded = BoneMap.load(absolute(self.filepath))
+            joints = model_package(context).joint_names
+        except REPORTED_ERRORS as error:
+            self.report({'ERROR'}, str(error))
+            return {'CANCELLED'}
+        show_bone_map(rig_settings, loaded, joints)
+        rig_settings.preset_path = self.filepath
+        return {'FINISHED'}
+
+
+class MOCAP_OT_create_armature(bpy.types.Operator):
+    """Add the model's own skeleton as an armature, mapped joint to bone"""
+
+    bl_idname = "mocap.create_armature"
+    bl_label = "Add Model Armature"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    def execute(self, context):
+        try:
+            package = model_package(context)
+        except REPORTED_ERRORS as error:
+            self.report({'ERROR'}, str(error))
+            return {'CANCELLED'}
+        if context.mode != 'OBJECT':
+            bpy.ops.object.mode_set(mode='OBJECT')
+        obj = build_armature(package.skeleton, "MocapSkeleton", context.scene.collection,
+                             package.rest_root_position)
+        rig_settings = settings(context).rig
+        rig_settings.armature = obj
+        show_bone_map(rig_settings, BoneMap({j: j for j in package.joint_names}),
+                      package.joint_names)
+        return {'FINISHED'}
+
+
+CLASSES = (MOCAP_OT_bone_map_auto, MOCAP_OT_bone_map_save, MOCAP_OT_bone_map_load,
+           MOCAP_OT_create_armature)

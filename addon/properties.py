@@ -1,0 +1,141 @@
+"""The add-on's settings: one PropertyGroup per concern, gathered on ``Scene.lowcost_mocap``.
+
+Model (load / train), source (Wii Remotes, sensor file, simulated BVH take), rig and bone map,
+live and recording, bake. Settings only: the loaded model, the live session and device threads
+are runtime objects kept by :mod:`.runtime`.
+"""
+
+import bpy
+from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty,
+                       IntProperty, PointerProperty, StringProperty)
+
+from ..mocap_core.modelfile import METHODS
+
+
+def _method_items(self, context):
+    return [(name, name, f"Train a '{name}' model") for name in METHODS]
+
+
+class MocapModelSettings(bpy.types.PropertyGroup):
+    """The model file, and what to train a new one from."""
+
+    filepath: StringProperty(name="Model File", subtype='FILE_PATH',
+                             description="Model file (.npz) written by 'mocap train' or Train")
+    train_input: StringProperty(
+        name="Training Data", subtype='FILE_PATH',
+        description="A database file (.npz) or a folder of BVH takes to train from")
+    method: EnumProperty(name="Method", items=_method_items, description="Model to train")
+    n_components: IntProperty(name="Components", default=3, min=1, max=64,
+                              description="Embedding dimension (lle, pca)")
+    n_neighbors: IntProperty(name="Neighbours", default=12, min=1, max=500,
+                             description="LLE neighbours (lle) or nearest frames (knn)")
+    n_clusters: IntProperty(name="Clusters", default=0, min=0, max=100,
+                            description="Clusters of the embedding (0: chosen automatically)")
+    rbf_centers: IntProperty(name="RBF Centres", default=200, min=1, max=10000,
+                             description="Centres of each cluster's RBF network")
+    seed: IntProperty(name="Seed", default=0, min=0, description="Seed of the sensor simulation")
+    status: StringProperty(name="Status", description="What the last model operation did")
+    progress: FloatProperty(name="Progress", default=0.0, min=0.0, max=1.0, subtype='FACTOR')
+    training: BoolProperty(name="Training", default=False)
+
+
+class MocapSensorStatus(bpy.types.PropertyGroup):
+    """One sensor of the layout (``name``): which remote feeds it, and its state as last polled."""
+
+    remote: IntProperty(name="Remote", default=1, min=1, max=4,
+                        description="Player number (LED) of the Wii Remote feeding this sensor")
+    accelerometer: EnumProperty(name="Accelerometer", default='wiimote', items=[
+        ('wiimote', "Remote", "The Wii Remote's own accelerometer"),
+        ('nunchuk', "Nunchuk", "The accelerometer of the Nunchuk plugged into it"),
+    ])
+    connected: BoolProperty(name="Connected")
+    stale: BoolProperty(name="Stale")
+    battery: FloatProperty(name="Battery", min=-1.0, max=1.0, default=-1.0, subtype='FACTOR',
+                           description="Fraction of full, -1 when unknown")
+    rate_hz: FloatProperty(name="Rate", unit='NONE', description="Samples per second")
+
+
+class MocapSourceSettings(bpy.types.PropertyGroup):
+    """Where the sensor frames come from."""
+
+    kind: EnumProperty(name="Source", default='FILE', items=[
+        ('WII', "Wii Remotes", "Four Wii Remotes with Nunchuks over Bluetooth"),
+        ('FILE', "Sensor File", "Replay a recorded sensor CSV"),
+        ('SIMULATED', "Simulated", "Simulated sensors of a BVH take"),
+    ])
+    sensor_file: StringProperty(name="Sensor File", subtype='FILE_PATH',
+                                description="Sensor CSV to replay")
+    bvh_file: StringProperty(name="BVH Take", subtype='FILE_PATH',
+                             description="BVH take whose sensors are simulated")
+    seed: IntProperty(name="Seed", default=0, min=0, description="Seed of the simulation")
+    sensors: CollectionProperty(type=MocapSensorStatus)
+    remotes_found: IntProperty(name="Remotes Found", default=0, min=0)
+
+
+class MocapBoneMapItem(bpy.types.PropertyGroup):
+    """One row of the bone map: ``name`` is the model's joint, ``bone`` the rig's bone."""
+
+    bone: StringProperty(name="Bone", description="Rig bone driven by this joint (empty: none)")
+
+
+def _is_armature(self, obj):
+    return obj.type == 'ARMATURE'
+
+
+class MocapRigSettings(bpy.types.PropertyGroup):
+    """The driven armature and the bone map from the model's joints to its bones."""
+
+    armature: PointerProperty(name="Armature", type=bpy.types.Object, poll=_is_armature,
+                              description="Armature driven and baked onto")
+    bone_map: CollectionProperty(type=MocapBoneMapItem)
+    bone_map_index: IntProperty(default=0)
+    preset_path: StringProperty(name="Preset", subtype='FILE_PATH',
+                                description="Bone map preset (.json)")
+
+
+class MocapLiveSettings(bpy.types.PropertyGroup):
+    """Live driving and recording state and options."""
+
+    running: BoolProperty(name="Live", default=False)
+    recording: BoolProperty(name="Recording", default=False)
+    rate_hz: FloatProperty(name="Frame Rate", description="Frames shown per second")
+    tick_ms: FloatProperty(name="Latency (ms)",
+                           description="From picking up a frame to the pose written")
+    take_dir: StringProperty(name="Takes Folder", subtype='DIR_PATH', default="//takes/",
+                             description="Where each take's sensor CSV is written")
+    take_name: StringProperty(name="Take", default="Take",
+                              description="Name of the next recorded action")
+
+
+class MocapBakeSettings(bpy.types.PropertyGroup):
+    """Baking a sensor file straight into an action."""
+
+    sensor_file: StringProperty(name="Sensor File", subtype='FILE_PATH',
+                                description="Sensor CSV to bake")
+    action_name: StringProperty(name="Action", default="Mocap",
+                                description="Name of the new action")
+
+
+class MocapSettings(bpy.types.PropertyGroup):
+    """All of the add-on's settings (``Scene.lowcost_mocap``)."""
+
+    model: PointerProperty(type=MocapModelSettings)
+    source: PointerProperty(type=MocapSourceSettings)
+    rig: PointerProperty(type=MocapRigSettings)
+    live: PointerProperty(type=MocapLiveSettings)
+    bake: PointerProperty(type=MocapBakeSettings)
+
+
+#: In registration order (groups before the groups that point to them).
+CLASSES = (MocapModelSettings, MocapSensorStatus, MocapSourceSettings, MocapBoneMapItem,
+           MocapRigSettings, MocapLiveSettings, MocapBakeSettings, MocapSettings)
+
+
+def attach():
+    """Add ``Scene.lowcost_mocap`` (after the classes are registered)."""
+    bpy.types.Scene.lowcost_mocap = PointerProperty(type=MocapSettings)
+
+
+def detach():
+    """Remove ``Scene.lowcost_mocap`` (before the classes are unregistered)."""
+    del bpy.types.Scene.lowcost_mocap

@@ -1,0 +1,373 @@
+"""Bone maps, retargeting through world-space orientation, and fast pose writes.
+
+The model's joints live in the core's world (BVH, Y up); Blender's world is Z up, so the core's
+world is turned +90 degrees about X. A pose is transferred through world-space orientation
+relative to each rig's rest pose, never by copying local quaternions: for a mapped bone,
+``world_delta = R_world_pose(joint) * R_world_rest(joint)^-1`` (in Blender's frame) is applied to
+the target bone's rest world orientation, then turned into the bone's local pose quaternion
+through its parent's posed orientation and its rest matrix. A rig with other names, bone axes,
+rolls or rest pose therefore moves the same way. (Bones that do not inherit their parent's
+rotation are treated as if they did.)
+"""
+
+import json
+import re
+from pathlib import Path
+
+import bpy
+import numpy as np
+
+from ..mocap_core import quat
+from ..mocap_core.errors import MocapError
+
+#: Y-up (core) to Z-up (Blender): +90 degrees about X, wxyz.
+Y_UP_TO_Z_UP = np.array([np.sqrt(0.5), np.sqrt(0.5), 0.0, 0.0])
+
+#: Rigify's deform spine chain ``DEF-spine``, ``DEF-spine.001``, ... for the CMU centre joints.
+RIGIFY_SPINE = {
+    "hips": "", "lowerback": ".001", "spine": ".002", "spine1": ".003",
+    "neck": ".004", "neck1": ".005", "head": ".006",
+}  # fmt: skip
+
+#: Other names of the same body part (after side and prefix removal, lower case, no separators).
+PART_SYNONYMS = {
+    "pelvis": "hips", "hip": "hips",
+    "upperarm": "arm",
+    "lowerarm": "forearm", "elbow": "forearm",
+    "upleg": "upleg", "thigh": "upleg", "upperleg": "upleg",
+    "shin": "leg", "calf": "leg", "lowerleg": "leg", "knee": "leg",
+    "ankle": "foot",
+    "toe": "toebase", "toes": "toebase", "ball": "toebase",
+    "clavicle": "shoulder", "collar": "shoulder",
+    "wrist": "hand",
+}  # fmt: skip
+
+_SIDE_PREFIX = re.compile(r"^(left|right)[ _.\-]?(.+)$", re.IGNORECASE)
+_SIDE_LETTER_PREFIX = re.compile(r"^([LR])(?=[A-Z])(.+)$")
+_SIDE_SUFFIX = re.compile(r"^(.+?)[ _.\-]([LRlr]|left|right|Left|Right)$")
+_NUMBER_SUFFIX = re.compile(r"^(.+)\.(\d{3})$")
+_SEPARATORS = re.compile(r"[ _.\-]")
+
+
+class BoneMapError(MocapError):
+    """A bone map file that cannot be read or does not fit the rig: names the file and field."""
+
+
+def name_key(name):
+    """Normalized ``(side, part, number)`` of a joint or bone name.
+
+    Drops a ``namespace:`` prefix (Mixamo's ``mixamorig:``) and Rigify's ``DEF-``; side from
+    ``Left``/``Right`` prefixes, ``L``/``R`` before a capital (CMU ``LHipJoint``) or a ``.L``,
+    ``_l``, ``-R``, ... suffix: ``"L"``, ``"R"`` or ``""``; ``number`` a Blender ``.001`` suffix
+    (Rigify's twist and spine segments) or ``""``; part lower case without separators, with
+    :data:`PART_SYNONYMS` applied. E.g. ``mixamorig:LeftForeArm``, ``DEF-forearm.L``,
+    ``forearm_l`` all give ``("L", "forearm", "")``.
+    """
+    base = name.rsplit(":", 1)[-1]
+    if base.startswith("DEF-"):
+        base = base[4:]
+    number = ""
+    match = _NUMBER_SUFFIX.match(base)
+    if match:
+        base, number = match.group(1), match.group(2)
+    side = ""
+    for pattern, side_group, rest_group in ((_SIDE_PREFIX, 1, 2), (_SIDE_LETTER_PREFIX, 1, 2),
+                                            (_SIDE_SUFFIX, 2, 1)):
+        match = pattern.match(base)
+        if match:
+            side = match.group(side_group)[0].upper()
+            base = match.group(rest_group)
+            break
+    part = _SEPARATORS.sub("", base).lower()
+    return side, PART_SYNONYMS.get(part, part), number
+
+
+def _is_rigify(bone_names):
+    return "DEF-spine" in bone_names
+
+
+def _candidate_keys(joint_name, rigify):
+    """Keys a bone matching ``joint_name`` may have, best first."""
+    side, part, number = name_key(joint_name)
+    if rigify and not side and part in RIGIFY_SPINE:
+        return [("", "spine", RIGIFY_SPINE[part].lstrip("."))]
+    return [(side, part, number)]
+
+
+class BoneMap:
+    """Which rig bone each model joint drives: ``mapping {joint name: bone name}``.
+
+    Human-editable as JSON ``{"format": "mocap-bone-map", "version": 1, "bones": {...}}``.
+    """
+
+    FORMAT = "mocap-bone-map"
+    VERSION = 1
+
+    def __init__(self, mapping=None):
+        self.mapping = {str(j): str(b) for j, b in (mapping or {}).items() if b}
+
+    @classmethod
+    def auto_fill(cls, joint_names, bone_names):
+        """Map each joint to the rig bone of the same body part and side, where one exists.
+
+        Exact names win; then the normalized key of :func:`name_key` (CMU, Mixamo
+        ``mixamorig:``, Rigify ``DEF-`` with its spine chain ``DEF-spine.001``..., and the
+        Left/Right, .L/.R, _l/_r variants). On a Rigify rig only deform bones are candidates.
+        Each bone is used at most once.
+        """
+        bone_names = list(bone_names)
+        rigify = _is_rigify(bone_names)
+        if rigify:
+            bone_names = [b for b in bone_names if b.startswith("DEF-")]
+        by_key = {}
+        for bone in bone_names:
+            by_key.setdefault(name_key(bone), bone)
+        exact = set(bone_names)
+        mapping, used = {}, set()
+        for joint in joint_names:
+            choice = joint if joint in exact else None
+            for key in ([] if choice else _candidate_keys(joint, rigify)):
+                if by_key.get(key) not in (None, *used):
+                    choice = by_key[key]
+                    break
+            if choice and choice not in used:
+                mapping[joint] = choice
+                used.add(choice)
+        return cls(mapping)
+
+    def restricted(self, joint_names, bone_names):
+        """The part of this map whose joints and bones exist in ``joint_names`` / ``bone_names``."""
+        joints, bones = set(joint_names), set(bone_names)
+        return BoneMap({j: b for j, b in self.mapping.items() if j in joints and b in bones})
+
+    def to_json(self):
+        """The map as JSON text."""
+        return json.dumps({"format": self.FORMAT, "version": self.VERSION,
+                           "bones": self.mapping}, indent=2, sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text, source="<text>"):
+        """Read a map from JSON ``text``; :class:`BoneMapError` naming ``source`` and the field."""
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as error:
+            raise BoneMapError(f"{source}: not JSON (line {error.lineno}): {error.msg}") from None
+        if not isinstance(data, dict) or data.get("format") != cls.FORMAT:
+            raise BoneMapError(f"{source}: not a bone map (field 'format' must be {cls.FORMAT!r})")
+        if not isinstance(data.get("version"), int) or data["version"] > cls.VERSION:
+            raise BoneMapError(f"{source}: field 'version' must be an integer <= {cls.VERSION}")
+        bones = data.get("bones")
+        if not isinstance(bones, dict) or not all(
+                isinstance(k, str) and isinstance(v, str) for k, v in bones.items()):
+            raise BoneMapError(f"{source}: field 'bones' must map joint names to bone names")
+        return cls(bones)
+
+    def save(self, path):
+        """Write the map as JSON to ``path``."""
+        Path(path).write_text(self.to_json() + "\n", encoding="utf-8")
+
+    @classmethod
+    def load(cls, path):
+        """Read a map saved by :meth:`save`; :class:`BoneMapError` if unreadable."""
+        try:
+            text = Path(path).read_text(encoding="utf-8")
+        except OSError as error:
+            raise BoneMapError(f"{path}: cannot read bone map: {error.strerror}") from None
+        return cls.from_json(text, source=str(path))
+
+    def __len__(self):
+        return len(self.mapping)
+
+
+class RigRest:
+    """The rest pose of an armature object, as plain arrays.
+
+    ``bone_names`` (B,) in ``pose.bones`` order; ``parents (B,) int`` (-1 for roots);
+    ``rest (B, 4)`` wxyz rest orientation of each bone in armature space (``Bone.matrix_local``);
+    ``basis (B, 4)`` the current local pose rotation of each bone (kept for unmapped bones);
+    ``object_rotation (4,)`` the object's world orientation.
+    """
+
+    def __init__(self, bone_names, parents, rest, basis, object_rotation):
+        self.bone_names = list(bone_names)
+        self.parents = np.asarray(parents, dtype=np.int64)
+        self.rest = np.asarray(rest, dtype=np.float64).reshape(-1, 4)
+        self.basis = np.asarray(basis, dtype=np.float64).reshape(-1, 4)
+        self.object_rotation = np.asarray(object_rotation, dtype=np.float64).reshape(4)
+        self._index = {name: i for i, name in enumerate(self.bone_names)}
+
+    @classmethod
+    def from_object(cls, obj):
+        """Read the rest pose of the armature object ``obj`` (and its bones' current rotation).
+
+        Updates the view layer first so the object's world matrix is current.
+        """
+        bpy.context.view_layer.update()
+        bones = obj.pose.bones
+        names = [pb.name for pb in bones]
+        index = {name: i for i, name in enumerate(names)}
+        parents = [index[pb.parent.name] if pb.parent else -1 for pb in bones]
+        rest = [tuple(pb.bone.matrix_local.to_quaternion()) for pb in bones]
+        basis = [tuple(pb.matrix_basis.to_quaternion()) for pb in bones]
+        world = tuple(obj.matrix_world.to_3x3().normalized().to_quaternion())
+        return cls(names, parents, rest, basis, world)
+
+    def index(self, name):
+        """Index of bone ``name``; :class:`BoneMapError` naming it if the rig has none."""
+        try:
+            return self._index[name]
+        except KeyError:
+            raise BoneMapError(f"the rig has no bone named {name!r}") from None
+
+
+class Retargeter:
+    """Model joint rotations -> the rig's local pose-bone quaternions, via world orientation.
+
+    ``skeleton``: the model's :class:`Skeleton` (BVH rest: every joint's rest world orientation
+    is the identity); ``joint_names``: the K joints of the pose vectors; ``bone_map``: joint ->
+    bone (any skeleton joint, predicted or not); ``rig``: a :class:`RigRest`. ``bone_names`` are
+    the mapped bones, in the order of the output's second axis.
+    """
+
+    def __init__(self, skeleton, joint_names, bone_map, rig):
+        mapping = bone_map.restricted(skeleton.names, rig.bone_names).mapping
+        if not mapping:
+            raise BoneMapError("the bone map maps no joint of the model to a bone of the rig")
+        self.skeleton = skeleton
+        self.joint_indices = skeleton.subset_indices(joint_names)
+        bones = sorted((rig.index(b), skeleton.index(j)) for j, b in mapping.items())
+        self.bone_indices = np.array([b for b, _ in bones], dtype=np.int64)
+        self.bone_names = [rig.bone_names[b] for b in self.bone_indices]
+        self.source_indices = np.array([j for _, j in bones], dtype=np.int64)
+        self._constants(rig)
+
+    def _constants(self, rig):
+        """Per mapped bone: the terms of ``L = rel^-1 * (P_anchor * G)^-1 * M * W * N``."""
+        to_armature = quat.multiply(quat.conjugate(rig.object_rotation), Y_UP_TO_Z_UP)
+        self._left = to_armature
+        self._right = quat.multiply(quat.multiply(quat.conjugate(Y_UP_TO_Z_UP),
+                                                  rig.object_rotation), rig.rest[self.bone_indices])
+        parent_rest = np.array([rig.rest[p] if p >= 0 else quat.identity()
+                                for p in rig.parents])
+        rel = quat.multiply(quat.conjugate(parent_rest), rig.rest)  # rest relative to parent
+        self._rel_inverse = quat.conjugate(rel[self.bone_indices])
+        position = {int(b): m for m, b in enumerate(self.bone_indices)}
+        anchors, chains = [], []
+        for b in self.bone_indices:
+            chain, p = quat.identity(), int(rig.parents[b])
+            while p >= 0 and p not in position:
+                chain = quat.multiply(quat.multiply(rel[p], rig.basis[p]), chain)
+                p = int(rig.parents[p])
+            anchors.append(position.get(p, len(self.bone_indices)))
+            chains.append(chain)
+        self._anchors = np.array(anchors, dtype=np.int64)
+        self._chains = np.array(chains)
+
+    def world_orientations(self, q):
+        """Source world orientations (core frame) of the mapped joints: ``(F, M, 4)``.
+
+        ``q (F, 4K)`` or ``(4K,)`` pose vectors of ``joint_names``; other joints at rest.
+        """
+        q = np.asarray(q, dtype=np.float64).reshape(-1, len(self.joint_indices), 4)
+        rotations = quat.identity((q.shape[0], self.skeleton.n_joints))
+        rotations[:, self.joint_indices] = q
+        _, orientations = self.skeleton.forward_kinematics(np.zeros((q.shape[0], 3)), rotations)
+        return orientations[:, self.source_indices]
+
+    def local_rotations(self, q):
+        """Local pose quaternions of the mapped bones for pose vectors ``q``: ``(F, M, 4)`` wxyz.
+
+        ``q (F, 4K)`` or ``(4K,)``. The mapped bones' armature-space orientations equal the
+        source's world deltas applied to their rest orientations (Blender's Z-up frame).
+        """
+        posed = quat.multiply(quat.multiply(self._left, self.world_orientations(q)), self._right)
+        anchors = np.concatenate([posed, quat.identity((posed.shape[0], 1))], axis=1)
+        parent_posed = quat.multiply(anchors[:, self._anchors], self._chains)
+        local = quat.multiply(self._rel_inverse, quat.multiply(quat.conjugate(parent_posed), posed))
+        return local
+
+
+class PoseWriter:
+    """Writes local quaternions of some pose bones of ``obj`` in one bulk call.
+
+    ``bone_names``: the bones written (their rotation mode becomes QUATERNION); other bones keep
+    their current rotation. Each :meth:`write` reads all quaternions, replaces the written rows,
+    sets them back with ``pose.bones.foreach_set`` and tags the object for the depsgraph
+    (``foreach_set`` alone leaves ``pose_bone.matrix`` stale).
+    """
+
+    def __init__(self, obj, bone_names):
+        self.obj = obj
+        bones = obj.pose.bones
+        index = {pb.name: i for i, pb in enumerate(bones)}
+        self.indices = np.array([index[name] for name in bone_names], dtype=np.int64)
+        for name in bone_names:
+            bones[name].rotation_mode = 'QUATERNION'
+        self._buffer = np.empty((len(bones), 4), dtype=np.float32)
+
+    def write(self, rotations):
+        """Set the bones' ``rotation_quaternion`` to ``rotations (M, 4)`` wxyz."""
+        bones = self.obj.pose.bones
+        bones.foreach_get("rotation_quaternion", self._buffer.reshape(-1))
+        self._buffer[self.indices] = rotations
+        bones.foreach_set("rotation_quaternion", self._buffer.reshape(-1))
+        self.obj.update_tag()
+
+
+def core_to_blender(points):
+    """Core (Y-up) points or vectors ``(..., 3)`` in Blender's Z-up frame: ``(x, -z, y)``."""
+    points = np.asarray(points, dtype=np.float64)
+    return np.stack([points[..., 0], -points[..., 2], points[..., 1]], axis=-1)
+
+
+def _bone_tails(skeleton, heads):
+    """Tail of each joint's bone ``(J, 3)`` m (core frame): toward its farthest child, else its
+    end site, else along its parent's direction; never shorter than 1 cm."""
+    tails = np.empty_like(heads)
+    for j in range(skeleton.n_joints):
+        children = skeleton.children(j)
+        offsets = [skeleton.offsets[c] for c in children]
+        if j in skeleton.end_sites:
+            offsets.append(skeleton.end_sites[j])
+        direction = max(offsets, key=np.linalg.norm) if offsets else np.zeros(3)
+        if np.linalg.norm(direction) < 1e-2:
+            parent = skeleton.parents[j]
+            along = skeleton.offsets[j] if parent >= 0 else np.array([0.0, 1.0, 0.0])
+            norm = np.linalg.norm(along)
+            direction = along / norm * 0.05 if norm > 1e-9 else np.array([0.0, 0.05, 0.0])
+        tails[j] = heads[j] + direction
+    return tails
+
+
+def build_armature(skeleton, name, collection, rest_root_position=None):
+    """A new armature object ``name`` in ``collection`` with one bone per skeleton joint.
+
+    Bones are named after the joints, heads at the rest joint positions (core Y-up frame turned
+    to Blender's Z-up, metres; the root at ``rest_root_position (3,)`` m if given, else its
+    offset), tails toward each joint's farthest child. Leaves object mode; returns the object.
+    """
+    positions, _ = skeleton.forward_kinematics(
+        np.asarray(rest_root_position if rest_root_position is not None
+                   else skeleton.offsets[0], dtype=np.float64)[None],
+        quat.identity((1, skeleton.n_joints)))
+    heads = positions[0]
+    tails = core_to_blender(_bone_tails(skeleton, heads))
+    heads = core_to_blender(heads)
+    data = bpy.data.armatures.new(name)
+    obj = bpy.data.objects.new(name, data)
+    collection.objects.link(obj)
+    view_layer = bpy.context.view_layer
+    previous = view_layer.objects.active
+    view_layer.objects.active = obj
+    bpy.ops.object.mode_set(mode='EDIT')
+    edit_bones = []
+    for j, joint in enumerate(skeleton.names):
+        edit_bone = data.edit_bones.new(joint)
+        edit_bone.head, edit_bone.tail = heads[j], tails[j]
+        if skeleton.parents[j] >= 0:
+            edit_bone.parent = edit_bones[skeleton.parents[j]]
+        edit_bones.append(edit_bone)
+    bpy.ops.object.mode_set(mode='OBJECT')
+    if previous is not None:
+        view_layer.objects.active = previous
+    return obj

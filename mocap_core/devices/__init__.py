@@ -1,0 +1,1 @@
+"""Wii Remote + Nunchuk input over hidapi, replay and simulated sources, recording, captures."""

@@ -1,0 +1,158 @@
+"""Sensor-to-body assignment: which remote and which of its two accelerometers feeds each sensor.
+
+A small, human-editable JSON file::
+
+    {
+      "format": "mocap-sensor-assignment",
+      "version": 1,
+      "sensors": [
+        {"sensor": "left_forearm", "remote": 1, "accelerometer": "wiimote"},
+        {"sensor": "left_upper_arm", "remote": "00:1F:32:AA:BB:01", "accelerometer": "nunchuk"}
+      ]
+    }
+
+``remote`` is either a serial number (text: the Bluetooth address on Linux; the remote keeps its
+sensors whichever player slot it gets) or a player number 1..4 (the slot the reader gives it,
+player LED n). The default assignment follows the default layout: player k+1 feeds sensors 2k
+(its own accelerometer) and 2k+1 (its Nunchuk).
+"""
+
+import json
+from dataclasses import dataclass
+
+from ..errors import DeviceError
+
+FORMAT = "mocap-sensor-assignment"
+VERSION = 1
+ACCELEROMETERS = ("wiimote", "nunchuk")
+MAX_PLAYERS = 4
+
+
+@dataclass(frozen=True)
+class AssignmentEntry:
+    """Sensor ``sensor`` is fed by ``accelerometer`` ("wiimote"|"nunchuk") of ``remote``
+    (serial text, or player number 1..4)."""
+
+    sensor: str
+    remote: object
+    accelerometer: str
+
+
+def _sensor_names(layout):
+    return list(layout.names) if hasattr(layout, "names") else list(layout)
+
+
+class SensorAssignment:
+    """The entries, one per sensor of a layout, in any order."""
+
+    def __init__(self, entries):
+        self.entries = list(entries)
+
+    @classmethod
+    def default(cls, layout):
+        """Player k+1 -> sensors 2k ("wiimote") and 2k+1 ("nunchuk") of ``layout`` (or names)."""
+        names = _sensor_names(layout)
+        return cls(AssignmentEntry(name, index // 2 + 1, ACCELEROMETERS[index % 2])
+                   for index, name in enumerate(names))
+
+    def sensor_index(self, layout):
+        """``{(remote, accelerometer): sensor index in layout}``; :class:`DeviceError` when an
+        entry names a sensor the layout lacks."""
+        names = _sensor_names(layout)
+        mapping, assigned = {}, set()
+        for entry in self.entries:
+            if entry.sensor not in names:
+                raise DeviceError(f"sensor assignment: sensor {entry.sensor!r} is not in the layout "
+                                  f"({', '.join(names)})")
+            key = (entry.remote, entry.accelerometer)
+            if key in mapping or entry.sensor in assigned:
+                raise DeviceError(f"sensor assignment: {entry.sensor!r} or the {entry.accelerometer} "
+                                  f"of remote {entry.remote!r} is assigned twice")
+            mapping[key] = names.index(entry.sensor)
+            assigned.add(entry.sensor)
+        return mapping
+
+    def resolver(self, layout):
+        """A function ``(slot 0..3, serial, accelerometer) -> sensor index or None``; a serial entry
+        wins over a player-number entry."""
+        mapping = self.sensor_index(layout)
+
+        def resolve(slot, serial, accelerometer):
+            index = mapping.get((serial, accelerometer))
+            return mapping.get((slot + 1, accelerometer)) if index is None else index
+
+        return resolve
+
+    def remotes_needing_nunchuk(self):
+        """The remotes (serials or player numbers) assigned a Nunchuk sensor."""
+        return {entry.remote for entry in self.entries if entry.accelerometer == "nunchuk"}
+
+    def pinned(self, serials_by_slot):
+        """A copy where player-number entries are replaced by the serial in ``serials_by_slot``
+        (``{slot 0..3: serial}``), so the assignment survives a different connection order."""
+        entries = []
+        for entry in self.entries:
+            serial = serials_by_slot.get(entry.remote - 1) if isinstance(entry.remote, int) else None
+            entries.append(AssignmentEntry(entry.sensor, serial or entry.remote, entry.accelerometer))
+        return SensorAssignment(entries)
+
+    def to_json(self):
+        """The JSON text."""
+        return json.dumps({"format": FORMAT, "version": VERSION, "sensors": [
+            {"sensor": e.sensor, "remote": e.remote, "accelerometer": e.accelerometer}
+            for e in self.entries]}, indent=2) + "\n"
+
+    @classmethod
+    def from_json(cls, text, source="<assignment>"):
+        """Parse JSON text; :class:`DeviceError` naming ``source`` and the bad field."""
+        try:
+            document = json.loads(text)
+        except json.JSONDecodeError as error:
+            raise DeviceError(f"{source}: not JSON (line {error.lineno}: {error.msg})") from None
+        if not isinstance(document, dict) or document.get("format") != FORMAT:
+            raise DeviceError(f"{source}: not a sensor assignment (format must be {FORMAT!r})")
+        version = document.get("version")
+        if not isinstance(version, int) or version > VERSION:
+            raise DeviceError(f"{source}: unsupported version {version!r} (this program reads "
+                              f"up to {VERSION})")
+        sensors = document.get("sensors")
+        if not isinstance(sensors, list):
+            raise DeviceError(f"{source}: field 'sensors' must be a list")
+        return cls(_entry(source, i, item) for i, item in enumerate(sensors))
+
+    @classmethod
+    def load(cls, path, layout=None):
+        """Read ``path``; with ``layout``, also check every sensor exists in it."""
+        try:
+            with open(path, encoding="utf-8") as handle:
+                text = handle.read()
+        except OSError as error:
+            raise DeviceError(f"cannot read sensor assignment {path}: {error}") from error
+        assignment = cls.from_json(text, str(path))
+        if layout is not None:
+            try:
+                assignment.sensor_index(layout)
+            except DeviceError as error:
+                raise DeviceError(f"{path}: {error}") from None
+        return assignment
+
+    def save(self, path):
+        """Write the JSON file."""
+        with open(path, "w", encoding="utf-8") as handle:
+            handle.write(self.to_json())
+
+
+def _entry(source, index, item):
+    where = f"{source}: sensors[{index}]"
+    if not isinstance(item, dict):
+        raise DeviceError(f"{where} must be an object")
+    sensor, remote, accelerometer = item.get("sensor"), item.get("remote"), item.get("accelerometer")
+    if not isinstance(sensor, str) or not sensor:
+        raise DeviceError(f"{where}.sensor must be a sensor name")
+    if isinstance(remote, bool) or not (isinstance(remote, str) and remote or
+                                        isinstance(remote, int) and 1 <= remote <= MAX_PLAYERS):
+        raise DeviceError(f"{where}.remote must be a serial (text) or a player number 1..4, "
+                          f"got {remote!r}")
+    if accelerometer not in ACCELEROMETERS:
+        raise DeviceError(f"{where}.accelerometer must be 'wiimote' or 'nunchuk', got {accelerometer!r}")
+    return AssignmentEntry(sensor, remote, accelerometer)

@@ -1,0 +1,112 @@
+"""Record any :class:`~.sources.SensorSource` to a sensor CSV, written incrementally.
+
+Rows go through :class:`~..sensorfile.SensorCSVWriter`, which flushes and fsyncs at least once
+a second, so a crash or a pulled plug loses at most a second and the half-written file loads.
+Times in the file start at 0 s at the first recorded frame.
+"""
+
+import threading
+import time
+
+from ..sensorfile import SensorCSVWriter
+
+
+class Recorder:
+    """Copies new frames of ``source`` to ``path``: call :meth:`poll` from your own loop (e.g. a
+    Blender timer), or :meth:`start` a thread that polls every ``poll_interval`` s.
+
+    ``seconds``: stop after this much recorded time (None: until :meth:`stop`, or until a replay
+    source finishes). ``frames_missed`` counts frames that left the source's history before
+    they could be written (the caller polled too rarely).
+    """
+
+    def __init__(self, source, path, seconds=None, flush_interval=1.0, poll_interval=0.05,
+                 overwrite=False):
+        self.source = source
+        self.path = path
+        self.seconds = seconds
+        self.poll_interval = poll_interval
+        self.writer = SensorCSVWriter(path, list(source.layout.names), flush_interval=flush_interval,
+                                      overwrite=overwrite)
+        self.frames_written = 0
+        self.frames_missed = 0
+        self.done = False
+        self._last_index = None
+        self._t0 = None
+        self._stop = threading.Event()
+        self._thread = None
+
+    def poll(self):
+        """Write every frame that arrived since the last call; returns True while recording."""
+        if self.done:
+            return False
+        for frame in self.source.frames_after(-1 if self._last_index is None else self._last_index):
+            if self._last_index is not None and frame.index > self._last_index + 1:
+                self.frames_missed += frame.index - self._last_index - 1
+            if self._t0 is None:
+                self._t0 = frame.time
+            if self.seconds is not None and frame.time - self._t0 >= self.seconds - 1e-9:
+                self.close()
+                return False
+            self.writer.write(frame.time - self._t0, frame.values)
+            self._last_index = frame.index
+            self.frames_written += 1
+        if self.source.finished:
+            self.close()
+            return False
+        return True
+
+    def start(self):
+        """Poll on a background thread until done or :meth:`stop`; returns self."""
+        self._thread = threading.Thread(target=self._run, name="sensor-recorder", daemon=True)
+        self._thread.start()
+        return self
+
+    def _run(self):
+        try:
+            while not self._stop.is_set() and self.poll():
+                self._stop.wait(self.poll_interval)
+        finally:
+            self.close()
+
+    def wait(self, timeout=None):
+        """Block until the recording thread ends (``seconds`` reached, source finished, or
+        :meth:`stop`); returns True when it ended."""
+        if self._thread is None:
+            return self.done
+        self._thread.join(timeout)
+        return not self._thread.is_alive()
+
+    def stop(self):
+        """Write what is left, close the file and end the thread."""
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join()
+        self.poll()
+        self.close()
+
+    def close(self):
+        """Close the file (idempotent)."""
+        self.done = True
+        self.writer.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.stop()
+
+
+def record(source, path, seconds=None, overwrite=False, stop_event=None, poll_interval=0.05):
+    """Record the started ``source`` to ``path`` for ``seconds`` s (None: until ``stop_event`` is
+    set, Ctrl-C, or a replay ends). Returns the number of frames written."""
+    recorder = Recorder(source, path, seconds=seconds, overwrite=overwrite,
+                        poll_interval=poll_interval)
+    try:
+        while recorder.poll():
+            if stop_event is not None and stop_event.is_set():
+                break
+            time.sleep(poll_interval)
+    finally:
+        recorder.close()
+    return recorder.frames_written

@@ -1,0 +1,207 @@
+"""Sensor features that carry what accelerometers measure: segment tilt, dynamics, short history.
+
+An accelerometer strapped to a segment reads the specific force in its own frame: gravity's
+direction (the segment's tilt, slowly varying) plus the segment's own acceleration (fast). Heading
+is unobservable. Per sensor and frame the features are
+
+- ``tilt = g_lp / |g_lp|`` (3 numbers): the direction of the causally low-passed reading
+  ``g_lp`` (2nd-order Butterworth, ``cutoff_hz`` ~3 Hz), i.e. gravity in the sensor frame;
+- ``dynamic = (c - g_lp) * dynamic_scale`` (3 numbers, g): what the low-pass removed;
+
+and the feature *window* of frame t concatenates the per-frame features of frames
+``t, t - stride, ..., t - (window - 1) stride`` (the current frame first), so it only looks back
+(causal). Before a take's first frame the window repeats that first frame, and every take starts
+its filter at rest on its first reading, so windows and filters never cross take boundaries.
+
+:meth:`FeatureExtractor.transform` is the offline, whole-array version; :meth:`FeatureExtractor.stream`
+gives a :class:`FeatureStream` whose ``step`` returns, frame by frame, exactly the same numbers
+(both run the same recursion). Numpy only.
+"""
+
+import numpy as np
+
+
+def butterworth_lowpass(cutoff_hz, fps):
+    """2nd-order Butterworth low-pass by the bilinear transform (cutoff pre-warped).
+
+    ``cutoff_hz`` in Hz, ``fps`` the sampling rate in Hz (cutoff below ``fps / 2``). Returns
+    ``(b (3,), a (3,))`` float64 with ``a[0] == 1``, unit gain at DC, the same coefficients as
+    ``scipy.signal.butter(2, cutoff_hz, fs=fps)``.
+    """
+    if not 0.0 < cutoff_hz < fps / 2.0:
+        raise ValueError(f"cutoff_hz must lie in (0, fps/2) = (0, {fps / 2.0}), got {cutoff_hz}")
+    k = np.tan(np.pi * cutoff_hz / fps)
+    norm = 1.0 / (1.0 + np.sqrt(2.0) * k + k * k)
+    b0 = k * k * norm
+    b = np.array([b0, 2.0 * b0, b0])
+    a = np.array([1.0, 2.0 * (k * k - 1.0) * norm, (1.0 - np.sqrt(2.0) * k + k * k) * norm])
+    return b, a
+
+
+class FeatureExtractor:
+    """Tilt / dynamic features over a short causal window, offline and streaming.
+
+    ``fps``: frame rate of the sensor frames (Hz); ``cutoff_hz``: low-pass cutoff separating tilt
+    from dynamics (Hz); ``dynamic_scale``: weight of the dynamic residual (per g) against the
+    unit tilt vector; ``window``: frames in the feature window (>= 1); ``stride``: frames between
+    window entries (>= 1), so the window spans ``(window - 1) * stride / fps`` seconds.
+    Features of one frame: ``6 S`` numbers for S sensors (all tilts, then all dynamics);
+    a window: ``window * 6 S`` numbers, current frame first.
+    """
+
+    def __init__(self, fps=60.0, cutoff_hz=3.0, dynamic_scale=1.0, window=4, stride=2):
+        if int(window) < 1 or int(stride) < 1:
+            raise ValueError(f"window and stride must be >= 1, got {window} and {stride}")
+        self.fps = float(fps)
+        self.cutoff_hz = float(cutoff_hz)
+        self.dynamic_scale = float(dynamic_scale)
+        self.window = int(window)
+        self.stride = int(stride)
+        self.b, self.a = butterworth_lowpass(self.cutoff_hz, self.fps)
+
+    def n_features(self, n_channels):
+        """Length of a feature window for ``n_channels`` (= 3 S) sensor channels."""
+        return self.window * 2 * n_channels
+
+    def frame_features(self, c, takes=None):
+        """Per-frame features ``(n, 6 S) float64`` of ``c (n, 3 S)`` g; the filter restarts per take.
+
+        ``takes (n,)`` int take ids (frames of one take contiguous), ``None`` for one take.
+        """
+        c = _as_frames(c)
+        out = np.empty((c.shape[0], 2 * c.shape[1]))
+        for start, stop in take_ranges(c.shape[0], takes):
+            state = FilterState(self.b, self.a)
+            for t in range(start, stop):
+                g_lp = state.step(c[t])
+                out[t] = self._features_of(state.last, g_lp)
+        return out
+
+    def transform(self, c, takes=None):
+        """Feature windows ``(n, window * 6 S) float64`` of ``c (n, 3 S)`` g, per take.
+
+        Row t concatenates the frame features of ``t, t - stride, ...``, clamped at the start of
+        t's take; equals :meth:`FeatureStream.step` called on each take's frames in turn.
+        """
+        frames = self.frame_features(c, takes)
+        return frames[window_rows(len(frames), takes, self.window, self.stride)].reshape(
+            len(frames), -1)
+
+    def stream(self):
+        """A new streaming extractor (:class:`FeatureStream`) with this extractor's parameters."""
+        return FeatureStream(self)
+
+    def get_params(self):
+        """Constructor parameters as a dict."""
+        return {"fps": self.fps, "cutoff_hz": self.cutoff_hz, "dynamic_scale": self.dynamic_scale,
+                "window": self.window, "stride": self.stride}
+
+    def _features_of(self, c, g_lp):
+        """Frame features ``(6 S,)`` of one reading ``c (3 S,)`` and its low-passed ``g_lp``."""
+        g = g_lp.reshape(-1, 3)
+        norm = np.maximum(np.sqrt(np.einsum("ij,ij->i", g, g)), 1e-6)
+        tilt = (g / norm[:, None]).reshape(-1)
+        return np.concatenate([tilt, (c - g_lp) * self.dynamic_scale])
+
+
+class FilterState:
+    """The causal low-pass of one sensor frame stream (direct form II transposed), all channels.
+
+    Non-finite readings (a sensor not heard from yet) are replaced by the channel's previous
+    finite reading (0 g before the first). The first reading starts the filter at rest on it.
+    """
+
+    def __init__(self, b, a):
+        self.b = b
+        self.a = a
+        self.z = None
+        self.last = None
+
+    def step(self, c):
+        """Low-passed reading ``(C,) float64`` g of ``c (C,)`` g; ``self.last`` is the cleaned input."""
+        x = np.asarray(c, dtype=np.float64)
+        if self.last is None:
+            self.last = np.zeros_like(x)
+        x = np.where(np.isfinite(x), x, self.last)
+        self.last = x
+        b, a = self.b, self.a
+        if self.z is None:
+            self.z = np.stack([(b[1] + b[2] - a[1] - a[2]) * x, (b[2] - a[2]) * x])
+        y = b[0] * x + self.z[0]
+        self.z = np.stack([b[1] * x - a[1] * y + self.z[1], b[2] * x - a[2] * y])
+        return y
+
+
+class FeatureStream:
+    """Frame-by-frame feature windows; ``step`` gives row by row what ``transform`` gives."""
+
+    def __init__(self, extractor):
+        self.extractor = extractor
+        self.reset()
+
+    def reset(self):
+        """Forget the history: the next frame starts a new take."""
+        self._filter = FilterState(self.extractor.b, self.extractor.a)
+        self._window = WindowBuffer(self.extractor.window, self.extractor.stride)
+
+    def step(self, c):
+        """Feature window ``(window * 6 S,) float64`` of the newest reading ``c (3 S,)`` g."""
+        g_lp = self._filter.step(c)
+        return self._window.push(self.extractor._features_of(self._filter.last, g_lp))
+
+
+class WindowBuffer:
+    """The streaming form of :func:`window_rows`: push frames, get the window of the newest.
+
+    ``window`` entries ``stride`` frames apart, newest first; before the first pushed frame the
+    window repeats it (as :func:`window_rows` clamps at a take's start).
+    """
+
+    def __init__(self, window, stride):
+        self.window = int(window)
+        self.stride = int(stride)
+        self._length = (self.window - 1) * self.stride + 1
+        self._ring = None
+        self._pos = 0
+
+    def push(self, frame):
+        """Add ``frame (F,)``; returns the window ``(window * F,)`` float64, newest first."""
+        if self._ring is None:
+            self._ring = np.repeat(np.asarray(frame, dtype=np.float64)[None, :], self._length,
+                                   axis=0)
+        self._pos = (self._pos + 1) % self._length
+        self._ring[self._pos] = frame
+        rows = (self._pos - self.stride * np.arange(self.window)) % self._length
+        return self._ring[rows].reshape(-1)
+
+
+def window_rows(n, takes, window, stride):
+    """Frame indices ``(n, window) int64`` of each frame's causal window: row t holds
+    ``t, t - stride, ..., t - (window - 1) stride``, clamped at the first frame of t's take
+    (``takes (n,)`` ids, ``None``: one take)."""
+    rows = np.empty((n, int(window)), dtype=np.int64)
+    lags = int(stride) * np.arange(int(window))
+    for start, stop in take_ranges(n, takes):
+        t = np.arange(start, stop)
+        rows[start:stop] = np.maximum(t[:, None] - lags[None, :], start)
+    return rows
+
+
+def _as_frames(c):
+    """``c`` as a 2-D ``(n, C)`` float64 array, or ValueError."""
+    c = np.asarray(c, dtype=np.float64)
+    if c.ndim != 2:
+        raise ValueError(f"expected sensor frames (n, C), got shape {c.shape}")
+    return c
+
+
+def take_ranges(n, takes):
+    """``[(start, stop), ...]`` of the runs of equal take ids in ``takes (n,)`` (one run if None)."""
+    if takes is None:
+        return [(0, n)] if n else []
+    takes = np.asarray(takes).reshape(-1)
+    if takes.shape[0] != n:
+        raise ValueError(f"takes has {takes.shape[0]} entries for {n} frames")
+    bounds = np.flatnonzero(takes[1:] != takes[:-1]) + 1
+    edges = np.concatenate([[0], bounds, [n]])
+    return [(int(s), int(e)) for s, e in zip(edges[:-1], edges[1:])]

@@ -1,0 +1,293 @@
+"""Model files: a fitted model with everything needed to drive a skeleton from sensor frames.
+
+File format (``.npz`` written by :func:`save_model`, read with ``allow_pickle=False``):
+
+- ``format``: 0-d string ``"mocap-model"``; ``version``: 0-d integer (``VERSION``);
+- ``meta``: 0-d string of JSON with ``method``, ``params`` (the model's ``get_params()``),
+  ``joint_names`` (the K joints of the pose vectors), ``skeleton_names``, ``layout`` (the sensor
+  layout's JSON), ``fps`` and ``training`` (training metadata: frames, takes, seed, date, fps,
+  database file, ...);
+- ``model/<name>``: the model's ``to_arrays()``;
+- ``skeleton/parents`` (J,) int, ``skeleton/offsets`` (J, 3) float64 m,
+  ``skeleton/end_site_joints`` (E,) int, ``skeleton/end_site_offsets`` (E, 3) float64 m;
+- ``rest_root_position`` (3,) float64 m: where synthesized motion puts the root.
+
+Loading needs numpy only. Every problem raises :class:`~mocap_core.errors.ModelFileError` naming
+the file and the field.
+"""
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .baselines import MeanPoseModel, NearestNeighbourModel
+from .errors import MocapError, ModelFileError
+from .model import ManifoldModel
+from .sensors import SensorLayout
+from .skeleton import Skeleton
+
+FORMAT = "mocap-model"
+VERSION = 1
+
+#: Method name -> model class (``--method``). ``'lle'`` and ``'pca'`` are both
+#: :class:`ManifoldModel`, told apart by its ``embedding`` parameter (see :func:`create_model`).
+METHODS = {
+    "lle": ManifoldModel,
+    "pca": ManifoldModel,
+    "knn": NearestNeighbourModel,
+    "mean": MeanPoseModel,
+}
+
+_MODEL_PREFIX = "model/"
+_SKELETON_KEYS = ("skeleton/parents", "skeleton/offsets", "skeleton/end_site_joints",
+                  "skeleton/end_site_offsets")
+
+
+def create_model(method, **params):
+    """An unfitted model of ``method`` (a key of :data:`METHODS`) with ``params``."""
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r} (known: {', '.join(METHODS)})")
+    if METHODS[method] is ManifoldModel:
+        params = {**params, "embedding": method}
+    return METHODS[method](**params)
+
+
+@dataclass
+class ModelPackage:
+    """A fitted model and the context it was trained in.
+
+    ``model``: a fitted model of :data:`METHODS`; ``skeleton``: the full
+    :class:`~mocap_core.skeleton.Skeleton` of the training takes; ``joint_names``: the K joints of
+    the model's pose vectors ``(4K,)``; ``layout``: the :class:`~mocap_core.sensors.SensorLayout`
+    of its sensor frames; ``fps``: frame rate (Hz) of the training data; ``rest_root_position
+    (3,) m``: root position for synthesized motion; ``metadata``: JSON-able training metadata.
+    """
+
+    model: object
+    skeleton: Skeleton
+    joint_names: list
+    layout: SensorLayout
+    fps: float
+    rest_root_position: np.ndarray
+    metadata: dict = field(default_factory=dict)
+
+    @property
+    def method(self):
+        """The model's method name."""
+        return self.model.method
+
+
+def save_model(path, package):
+    """Write ``package`` to ``path`` (``.npz``, see the module docstring).
+
+    Written to a temporary file in the same folder and renamed over ``path`` at the end, so an
+    existing file is never left half-written.
+    """
+    path = Path(path)
+    model = package.model
+    if model.method not in METHODS:
+        raise ValueError(f"unknown method {model.method!r}")
+    skeleton = package.skeleton
+    end_joints = sorted(int(j) for j in skeleton.end_sites)
+    meta = {
+        "method": model.method,
+        "params": model.get_params(),
+        "joint_names": [str(name) for name in package.joint_names],
+        "skeleton_names": list(skeleton.names),
+        "layout": json.loads(package.layout.to_json()),
+        "fps": float(package.fps),
+        "training": package.metadata,
+    }
+    arrays = {
+        "format": np.array(FORMAT),
+        "version": np.array(VERSION, dtype=np.int64),
+        "meta": np.array(json.dumps(meta)),
+        "skeleton/parents": np.asarray(skeleton.parents, dtype=np.int64),
+        "skeleton/offsets": np.asarray(skeleton.offsets, dtype=np.float64),
+        "skeleton/end_site_joints": np.asarray(end_joints, dtype=np.int64),
+        "skeleton/end_site_offsets": np.asarray(
+            [skeleton.end_sites[j] for j in end_joints], dtype=np.float64).reshape(-1, 3),
+        "rest_root_position": np.asarray(package.rest_root_position,
+                                         dtype=np.float64).reshape(3),
+    }
+    arrays.update({_MODEL_PREFIX + name: np.asarray(value)
+                   for name, value in model.to_arrays().items()})
+    descriptor, temporary = tempfile.mkstemp(suffix=".npz.tmp", dir=path.parent or ".")
+    try:
+        with os.fdopen(descriptor, "wb") as stream:
+            np.savez(stream, **arrays)
+        os.replace(temporary, path)
+    except BaseException:
+        os.unlink(temporary)
+        raise
+
+
+def load_model(path, layout=None):
+    """Read a model file -> :class:`ModelPackage`.
+
+    ``layout``: the :class:`~mocap_core.sensors.SensorLayout` of the input the model will see;
+    when given, its sensor names and order must equal the model's. Raises
+    :class:`~mocap_core.errors.ModelFileError` naming the file and field for a missing, damaged
+    or truncated file, a file that is not a model file, a newer version, an unknown method,
+    missing or inconsistent arrays, or a layout mismatch.
+    """
+    arrays = _read_npz(path)
+    meta = _read_meta(path, arrays)
+    method = _meta_value(path, meta, "method", str)
+    if method not in METHODS:
+        raise ModelFileError(f"{path}: field 'method': unknown method {method!r} "
+                             f"(this program knows {', '.join(METHODS)})")
+    params = _meta_value(path, meta, "params", dict)
+    joint_names = _names(path, meta, "joint_names")
+    fps = _meta_value(path, meta, "fps", (int, float))
+    training = _meta_value(path, meta, "training", dict)
+    package_layout = _layout(path, meta)
+    skeleton = _skeleton(path, arrays, _names(path, meta, "skeleton_names"))
+    missing = [name for name in joint_names if name not in skeleton.names]
+    if missing:
+        raise ModelFileError(f"{path}: field 'joint_names': {missing} not in the skeleton")
+    model = _model(path, arrays, method, params)
+    _check_model_fits(path, model, method, package_layout, joint_names)
+    if layout is not None and list(layout.names) != list(package_layout.names):
+        raise ModelFileError(
+            f"{path}: field 'layout': the model expects sensors "
+            f"{', '.join(package_layout.names)} (in this order), the input has "
+            f"{', '.join(layout.names)}")
+    rest = _array(path, arrays, "rest_root_position", "f", (3,))
+    return ModelPackage(model=model, skeleton=skeleton, joint_names=joint_names,
+                        layout=package_layout, fps=float(fps),
+                        rest_root_position=rest.astype(np.float64), metadata=training)
+
+
+def _read_npz(path):
+    """Every array of the npz ``path`` as a dict (pickles refused, every member read)."""
+    try:
+        with open(path, "rb") as stream:
+            magic = stream.read(4)
+    except FileNotFoundError as error:
+        raise ModelFileError(f"{path}: no such file") from error
+    except OSError as error:
+        raise ModelFileError(f"{path}: cannot read ({error.strerror or error})") from error
+    if magic not in (b"PK\x03\x04", b"PK\x05\x06"):
+        raise ModelFileError(f"{path}: not a model file (not an .npz archive)")
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            return {key: npz[key] for key in npz.files}
+    except ValueError as error:
+        if "pickle" in str(error):
+            raise ModelFileError(f"{path}: a field holds Python objects (pickles are refused)") \
+                from error
+        raise ModelFileError(f"{path}: damaged model file ({error})") from error
+    except Exception as error:  # zipfile.BadZipFile, zlib.error, EOFError, OSError: damaged
+        raise ModelFileError(f"{path}: damaged or truncated model file ({error})") from error
+
+
+def _read_meta(path, arrays):
+    """Check ``format`` and ``version`` and decode ``meta`` -> dict."""
+    fmt = arrays.get("format")
+    if fmt is None or fmt.shape != () or fmt.dtype.kind != "U" or str(fmt) != FORMAT:
+        raise ModelFileError(f"{path}: not a model file (field 'format' is not '{FORMAT}')")
+    version = arrays.get("version")
+    if version is None or version.shape != () or version.dtype.kind not in "iu":
+        raise ModelFileError(f"{path}: field 'version' missing or not an integer")
+    if int(version) > VERSION:
+        raise ModelFileError(f"{path}: field 'version': model file version {int(version)} is "
+                             f"newer than this program reads ({VERSION}); update the program")
+    raw = arrays.get("meta")
+    if raw is None or raw.shape != () or raw.dtype.kind != "U":
+        raise ModelFileError(f"{path}: field 'meta' missing or not a JSON string")
+    try:
+        meta = json.loads(str(raw))
+    except json.JSONDecodeError as error:
+        raise ModelFileError(f"{path}: field 'meta' is not JSON ({error})") from error
+    if not isinstance(meta, dict):
+        raise ModelFileError(f"{path}: field 'meta' is not a JSON object")
+    return meta
+
+
+def _meta_value(path, meta, key, kind):
+    """``meta[key]`` checked to be an instance of ``kind`` (bools are not numbers)."""
+    if key not in meta:
+        raise ModelFileError(f"{path}: field 'meta.{key}' missing")
+    value = meta[key]
+    if not isinstance(value, kind) or isinstance(value, bool):
+        raise ModelFileError(f"{path}: field 'meta.{key}' is not valid")
+    return value
+
+
+def _names(path, meta, key):
+    """A list of strings from ``meta[key]``."""
+    names = _meta_value(path, meta, key, list)
+    if not names or not all(isinstance(name, str) for name in names):
+        raise ModelFileError(f"{path}: field 'meta.{key}' is not a list of names")
+    return names
+
+
+def _layout(path, meta):
+    """The sensor layout of ``meta['layout']``."""
+    try:
+        return SensorLayout.from_json(json.dumps(_meta_value(path, meta, "layout", dict)))
+    except MocapError as error:
+        raise ModelFileError(f"{path}: field 'meta.layout': {error}") from error
+
+
+def _array(path, arrays, key, kinds, shape):
+    """``arrays[key]`` checked for dtype kind and shape (None matches any length)."""
+    if key not in arrays:
+        raise ModelFileError(f"{path}: field '{key}' missing")
+    value = arrays[key]
+    if value.dtype.kind not in kinds or value.ndim != len(shape) or any(
+            want is not None and have != want for have, want in zip(value.shape, shape)):
+        raise ModelFileError(f"{path}: field '{key}' has shape {value.shape} dtype "
+                             f"{value.dtype}, expected {shape} of kind {kinds!r}")
+    if value.dtype.kind == "f" and not np.all(np.isfinite(value)):
+        raise ModelFileError(f"{path}: field '{key}' has non-finite values")
+    return value
+
+
+def _skeleton(path, arrays, names):
+    """The skeleton stored under ``skeleton/``."""
+    parents = _array(path, arrays, "skeleton/parents", "iu", (len(names),))
+    offsets = _array(path, arrays, "skeleton/offsets", "f", (len(names), 3))
+    end_joints = _array(path, arrays, "skeleton/end_site_joints", "iu", (None,))
+    end_offsets = _array(path, arrays, "skeleton/end_site_offsets", "f", (len(end_joints), 3))
+    try:
+        return Skeleton(names, parents, offsets,
+                        {int(j): end_offsets[k] for k, j in enumerate(end_joints)})
+    except ValueError as error:
+        raise ModelFileError(f"{path}: field 'skeleton/parents': {error}") from error
+
+
+def _model(path, arrays, method, params):
+    """The fitted model from the ``model/<name>`` arrays."""
+    model_arrays = {key[len(_MODEL_PREFIX):]: value for key, value in arrays.items()
+                    if key.startswith(_MODEL_PREFIX)}
+    for key, value in model_arrays.items():
+        if value.dtype.kind not in "fiu":
+            raise ModelFileError(f"{path}: field 'model/{key}' is not numeric")
+        if value.dtype.kind == "f" and not np.all(np.isfinite(value)):
+            raise ModelFileError(f"{path}: field 'model/{key}' has non-finite values")
+    try:
+        return METHODS[method].from_arrays(model_arrays, params)
+    except KeyError as error:
+        raise ModelFileError(f"{path}: field 'model/{error.args[0]}' missing") from error
+    except (TypeError, ValueError) as error:
+        raise ModelFileError(f"{path}: field 'model' (method {method!r}, params {params}): "
+                             f"{error}") from error
+
+
+def _check_model_fits(path, model, method, layout, joint_names):
+    """The model's method, channel count and pose width agree with the file's other fields."""
+    if model.method != method:
+        raise ModelFileError(f"{path}: field 'meta.params': the model is {model.method!r}, "
+                             f"the file says {method!r}")
+    if model.n_channels_ != layout.n_channels:
+        raise ModelFileError(f"{path}: field 'meta.layout': {layout.n_channels} channels, "
+                             f"the model takes {model.n_channels_}")
+    if model.n_outputs_ != 4 * len(joint_names):
+        raise ModelFileError(f"{path}: field 'meta.joint_names': {len(joint_names)} joints, "
+                             f"the model predicts {model.n_outputs_ // 4}")

@@ -1,0 +1,117 @@
+"""Exact nearest-neighbour search over database features, and blending of database poses.
+
+Numpy only at runtime; scipy's ``cKDTree`` is used when importable and asked for, as a faster
+way to the same answer: both paths shortlist a few extra rows, then rank the shortlist by the
+same float64 distances (ties broken by row index), so they return identical neighbours unless
+more than ``SHORTLIST_EXTRA`` rows tie at the k-th distance.
+"""
+
+import numpy as np
+
+from .synthesis import joint_quaternions
+
+#: Extra rows shortlisted beyond k before the exact float64 ranking.
+SHORTLIST_EXTRA = 4
+#: Rows per block in brute-force batch queries (bounds the temporary distance matrix).
+BLOCK_ROWS = 1024
+
+
+class NeighbourIndex:
+    """The k nearest rows (Euclidean) of ``points (n, d)`` to query vectors.
+
+    ``use_kdtree``: build a scipy ``cKDTree`` if scipy is importable (else brute force in numpy,
+    identical results). ``backend`` says which one is in use (``"kdtree"`` or ``"numpy"``).
+    """
+
+    def __init__(self, points, use_kdtree=True):
+        self.points = np.ascontiguousarray(points, dtype=np.float64)
+        if self.points.ndim != 2 or len(self.points) == 0:
+            raise ValueError(f"expected a non-empty (n, d) array of points, got {self.points.shape}")
+        self._points32 = self.points.astype(np.float32)
+        self._sq_norms = np.einsum("ij,ij->i", self._points32, self._points32)
+        self._tree = _kdtree(self.points) if use_kdtree else None
+        self.backend = "numpy" if self._tree is None else "kdtree"
+
+    def __len__(self):
+        return len(self.points)
+
+    def query(self, x, k):
+        """``(indices (k,) int64, distances (k,) float64)`` of the k rows nearest ``x (d,)``,
+        nearest first (``k`` is capped at the number of points)."""
+        k = min(int(k), len(self.points))
+        m = min(k + SHORTLIST_EXTRA, len(self.points))
+        x = np.asarray(x, dtype=np.float64)
+        if self._tree is not None:
+            _, shortlist = self._tree.query(x, k=m)
+            shortlist = np.atleast_1d(shortlist)
+        else:
+            scores = self._sq_norms - 2.0 * (self._points32 @ x.astype(np.float32))
+            shortlist = _smallest(scores, m)
+        return self._rank(x, shortlist, k)
+
+    def query_many(self, queries, k):
+        """``(indices (n, k) int64, distances (n, k) float64)`` for ``queries (n, d)``; row i
+        equals ``query(queries[i], k)``."""
+        queries = np.asarray(queries, dtype=np.float64)
+        k = min(int(k), len(self.points))
+        m = min(k + SHORTLIST_EXTRA, len(self.points))
+        indices = np.empty((len(queries), k), dtype=np.int64)
+        distances = np.empty((len(queries), k))
+        for start in range(0, len(queries), BLOCK_ROWS):
+            block = queries[start:start + BLOCK_ROWS]
+            if self._tree is not None:
+                _, shortlists = self._tree.query(block, k=m)
+                shortlists = shortlists.reshape(len(block), m)
+            else:
+                scores = self._sq_norms[None, :] - 2.0 * (block.astype(np.float32)
+                                                          @ self._points32.T)
+                shortlists = np.argpartition(scores, m - 1, axis=1)[:, :m] if m < scores.shape[1] \
+                    else np.tile(np.arange(scores.shape[1]), (len(block), 1))
+            for i, (x, shortlist) in enumerate(zip(block, shortlists)):
+                indices[start + i], distances[start + i] = self._rank(x, shortlist, k)
+        return indices, distances
+
+    def distances(self, x, rows):
+        """Float64 Euclidean distances ``(m,)`` from ``x (d,)`` to the points ``rows (m,)``."""
+        diff = self.points[rows] - x
+        return np.sqrt(np.einsum("ij,ij->i", diff, diff))
+
+    def _rank(self, x, shortlist, k):
+        shortlist = np.asarray(shortlist, dtype=np.int64)
+        d = self.distances(x, shortlist)
+        order = np.lexsort((shortlist, d))[:k]
+        return shortlist[order], d[order]
+
+
+def _kdtree(points):
+    """A scipy ``cKDTree`` of ``points``, or None where scipy is not importable."""
+    try:
+        from scipy.spatial import cKDTree
+    except ImportError:
+        return None
+    return cKDTree(points)
+
+
+def _smallest(scores, m):
+    """Indices of the ``m`` smallest entries of ``scores (n,)``, in no particular order."""
+    if m >= len(scores):
+        return np.arange(len(scores))
+    return np.argpartition(scores, m - 1)[:m]
+
+
+def blend_poses(poses, weights, reference=None):
+    """Weighted average of pose vectors ``poses (..., m, 4K)`` with ``weights (..., m)`` ->
+    ``(..., 4K)`` unit quaternions per joint.
+
+    Each joint's quaternions are flipped into the hemisphere of ``reference (..., 4K)`` (default:
+    the first of the m poses) before the weighted sum, then renormalized (a joint whose sum
+    vanishes takes the reference's rotation).
+    """
+    joints = joint_quaternions(poses)
+    ref = joints[..., 0, :, :] if reference is None else joint_quaternions(reference)
+    signs = np.where(np.einsum("...mkc,...kc->...mk", joints, ref) < 0.0, -1.0, 1.0)
+    weights = np.asarray(weights, dtype=np.float64)
+    blended = np.einsum("...m,...mk,...mkc->...kc", weights, signs, joints)
+    norms = np.linalg.norm(blended, axis=-1, keepdims=True)
+    blended = np.where(norms > 1e-12, blended / np.maximum(norms, 1e-12), ref)
+    return blended.reshape(blended.shape[:-2] + (-1,))

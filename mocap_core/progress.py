@@ -1,0 +1,71 @@
+"""A small progress bar on stderr for long commands (database building, evaluation, ...).
+
+``Progress(total, label)`` counts work items; ``update(n=1)`` advances it; ``close()`` (or leaving
+the ``with`` block) ends it. On a terminal the bar is redrawn in place (at most 10 times a second);
+when the stream is not a terminal (a pipe, a log file, a test) nothing is written until the end,
+then one final line ``<label>: <done>/<total> in <s> s``. ``enabled=False`` writes nothing at all.
+"""
+
+import sys
+import time
+
+_BAR_WIDTH = 30
+_REDRAW_INTERVAL_S = 0.1
+
+
+class Progress:
+    """Progress of ``total`` work items named ``label``, drawn on ``stream`` (default stderr)."""
+
+    def __init__(self, total, label="", stream=None, enabled=True):
+        self.total = max(int(total), 0)
+        self.label = label
+        self.done = 0
+        self.enabled = enabled
+        self._stream = sys.stderr if stream is None else stream
+        self._interactive = enabled and _is_terminal(self._stream)
+        self._start = time.monotonic()
+        self._last_draw = -_REDRAW_INTERVAL_S
+        self._closed = False
+
+    def update(self, n=1, item=""):
+        """Mark ``n`` more items done; ``item`` names the current one on a terminal."""
+        self.done += int(n)
+        now = time.monotonic()
+        if self._interactive and (now - self._last_draw >= _REDRAW_INTERVAL_S
+                                  or self.done >= self.total):
+            self._last_draw = now
+            self._write("\r" + self._bar_line(item) + "\x1b[K")
+
+    def close(self):
+        """End the bar: on a terminal finish its line; elsewhere write the one final line."""
+        if self._closed:
+            return
+        self._closed = True
+        if not self.enabled:
+            return
+        elapsed = time.monotonic() - self._start
+        final = f"{self.label}: {self.done}/{self.total} in {elapsed:.1f} s"
+        self._write(("\r" + final + "\x1b[K\n") if self._interactive else final + "\n")
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        self.close()
+        return False
+
+    def _bar_line(self, item):
+        fraction = self.done / self.total if self.total else 1.0
+        filled = int(round(fraction * _BAR_WIDTH))
+        bar = "#" * filled + "-" * (_BAR_WIDTH - filled)
+        suffix = f" {item}" if item else ""
+        return f"{self.label} [{bar}] {self.done}/{self.total}{suffix}"
+
+    def _write(self, text):
+        self._stream.write(text)
+        self._stream.flush()
+
+
+def _is_terminal(stream):
+    isatty = getattr(stream, "isatty", None)
+    return bool(isatty and isatty())

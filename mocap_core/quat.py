@@ -1,0 +1,127 @@
+"""Unit-quaternion math, ``(w, x, y, z)`` order, vectorized over any leading axes.
+
+Imports numpy only. scipy's ``Rotation`` stores ``(x, y, z, w)``: :func:`to_rotation` and
+:func:`from_rotation` are the only places in the core that convert between the two orders
+(scipy is imported inside them). Every function takes arrays of shape ``(..., 4)`` (and
+``(..., 3)`` vectors) and broadcasts leading axes with numpy's rules.
+"""
+
+import numpy as np
+
+
+def identity(shape=()):
+    """Identity quaternions ``shape + (4,)`` float64: ``(1, 0, 0, 0)``; ``shape`` int or tuple."""
+    shape = (shape,) if isinstance(shape, (int, np.integer)) else tuple(shape)
+    q = np.zeros(shape + (4,))
+    q[..., 0] = 1.0
+    return q
+
+
+def multiply(q1, q2):
+    """Hamilton product ``q1 * q2`` (apply ``q2`` first, then ``q1``): ``(..., 4)``."""
+    q1 = np.asarray(q1, dtype=np.float64)
+    q2 = np.asarray(q2, dtype=np.float64)
+    w1, x1, y1, z1 = np.moveaxis(q1, -1, 0)
+    w2, x2, y2, z2 = np.moveaxis(q2, -1, 0)
+    return np.stack(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ],
+        axis=-1,
+    )
+
+
+def conjugate(q):
+    """Conjugate ``(w, -x, -y, -z)``, the inverse of a unit quaternion: ``(..., 4)``."""
+    q = np.array(q, dtype=np.float64)
+    q[..., 1:] *= -1.0
+    return q
+
+
+def normalize(q):
+    """Scale each quaternion to unit length: ``(..., 4)``. A zero quaternion raises ValueError."""
+    q = np.asarray(q, dtype=np.float64)
+    norm = np.linalg.norm(q, axis=-1, keepdims=True)
+    if np.any(norm == 0.0) or not np.all(np.isfinite(norm)):
+        raise ValueError("cannot normalize a zero or non-finite quaternion")
+    return q / norm
+
+
+def rotate(q, v):
+    """Rotate ``v (..., 3)`` by unit quaternions ``q (..., 4)`` (``q v q*``): ``(..., 3)``."""
+    q = np.asarray(q, dtype=np.float64)
+    v = np.asarray(v, dtype=np.float64)
+    w = q[..., :1]
+    u = q[..., 1:]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def make_continuous(q):
+    """Flip signs along axis 0 so each frame lies in the previous frame's hemisphere.
+
+    ``q (F, ..., 4)``; frame 0 keeps its sign; returns a new array of the same shape in which
+    consecutive quaternions have a non-negative dot product (same rotations).
+    """
+    q = np.array(q, dtype=np.float64)
+    if q.shape[0] < 2:
+        return q
+    dots = np.sum(q[1:] * q[:-1], axis=-1)
+    flips = np.cumsum(dots < 0.0, axis=0) % 2
+    signs = np.concatenate([np.ones_like(dots[:1]), 1.0 - 2.0 * flips], axis=0)
+    return q * signs[..., None]
+
+
+def align_to(q, reference):
+    """Flip each ``q (..., 4)`` into the hemisphere of ``reference`` (broadcast): ``(..., 4)``."""
+    q = np.asarray(q, dtype=np.float64)
+    dots = np.sum(q * np.asarray(reference, dtype=np.float64), axis=-1, keepdims=True)
+    return np.where(dots < 0.0, -q, q)
+
+
+def angle_between(q1, q2):
+    """Geodesic angle between the rotations ``q1`` and ``q2`` (sign-independent): ``(...)`` rad.
+
+    In ``[0, pi]``; computed as ``2 atan2(|vec(d)|, |w(d)|)`` with ``d = q1* q2``, which stays
+    accurate for small angles.
+    """
+    d = multiply(conjugate(q1), q2)
+    return 2.0 * np.arctan2(np.linalg.norm(d[..., 1:], axis=-1), np.abs(d[..., 0]))
+
+
+def slerp(q0, q1, t):
+    """Spherical linear interpolation from ``q0`` to ``q1`` (both ``(..., 4)`` unit) at ``t``.
+
+    ``t (...)`` in ``[0, 1]`` broadcasts with the leading axes. Takes the short arc (``q1`` is
+    flipped into ``q0``'s hemisphere); nearly equal quaternions fall back to normalized lerp.
+    Returns ``(..., 4)`` unit quaternions.
+    """
+    q0 = np.asarray(q0, dtype=np.float64)
+    q1 = align_to(q1, q0)
+    t = np.asarray(t, dtype=np.float64)[..., None]
+    cos_theta = np.clip(np.sum(q0 * q1, axis=-1, keepdims=True), -1.0, 1.0)
+    theta = np.arccos(cos_theta)
+    sin_theta = np.sin(theta)
+    small = sin_theta < 1e-9
+    safe = np.where(small, 1.0, sin_theta)
+    w0 = np.where(small, 1.0 - t, np.sin((1.0 - t) * theta) / safe)
+    w1 = np.where(small, t, np.sin(t * theta) / safe)
+    return normalize(w0 * q0 + w1 * q1)
+
+
+def to_rotation(q):
+    """scipy ``Rotation`` of ``q (..., 4)`` wxyz; leading axes are flattened (C order)."""
+    from scipy.spatial.transform import Rotation
+
+    q = np.asarray(q, dtype=np.float64)
+    flat = q.reshape(-1, 4) if q.ndim > 1 else q
+    return Rotation.from_quat(flat[..., [1, 2, 3, 0]])
+
+
+def from_rotation(rotation):
+    """wxyz quaternions of a scipy ``Rotation``: ``(4,)`` for one rotation, else ``(N, 4)``."""
+    xyzw = rotation.as_quat()
+    return np.ascontiguousarray(xyzw[..., [3, 0, 1, 2]])

@@ -1,0 +1,273 @@
+"""The sensor CSV file: synchronized sensor frames, one row per frame.
+
+Format: a header ``time,<sensor>_x,<sensor>_y,<sensor>_z,...`` (sensor names from the layout,
+e.g. ``left_forearm``), then one row per frame: the time in seconds and the readings in g, comma
+separated, LF or CRLF line ends. Times strictly increase; readings are finite.
+
+Files are written incrementally by :class:`SensorCSVWriter`, which flushes and fsyncs at least
+once per ``flush_interval`` (1 s), so a crash loses at most that much. A crash mid-write leaves a
+truncated last line (fewer fields, or no line end); :func:`read_sensor_csv` drops that line with
+a warning and loads the rest. Every other defect raises :class:`SensorFileError` as
+``file:line: message``.
+"""
+
+import math
+import os
+import time
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import SensorFileError
+
+AXES = ("x", "y", "z")
+
+
+@dataclass
+class SensorRecording:
+    """Sensor frames read from a file: ``times (n,) float64`` s, ``frames (n, 3S) float32`` g,
+    ``sensor_names`` (S names; frame columns are x, y, z of each sensor in this order)."""
+
+    times: np.ndarray
+    frames: np.ndarray
+    sensor_names: list
+
+    @property
+    def n_frames(self):
+        """Number of frames n."""
+        return len(self.times)
+
+
+def header_fields(sensor_names):
+    """The CSV header fields: ``["time", "<s>_x", "<s>_y", "<s>_z", ...]``."""
+    return ["time"] + [f"{name}_{axis}" for name in sensor_names for axis in AXES]
+
+
+def check_sensor_names(sensor_names):
+    """``sensor_names`` as a list of str, valid as CSV column prefixes: at least one, unique,
+    non-empty, no comma, quote or whitespace; ValueError otherwise."""
+    names = [str(name) for name in sensor_names]
+    if not names:
+        raise ValueError("at least one sensor name is needed")
+    for name in names:
+        if not name or any(c in name for c in ',"') or name != "".join(name.split()):
+            raise ValueError(f"sensor name {name!r} cannot be a CSV column prefix")
+    if len(set(names)) != len(names):
+        raise ValueError(f"sensor names must be unique, got {names}")
+    return names
+
+
+def _parse_header(path, line):
+    """Sensor names from the header line; SensorFileError naming the offending field."""
+    fields = [field.strip() for field in line.split(",")]
+    if fields[0] != "time":
+        raise SensorFileError(f"{path}:1: header field 1 is {fields[0]!r}, expected 'time'")
+    if len(fields) < 4 or (len(fields) - 1) % 3:
+        raise SensorFileError(
+            f"{path}:1: header has {len(fields) - 1} reading columns, expected "
+            f"<sensor>_x,<sensor>_y,<sensor>_z triples"
+        )
+    names = []
+    for start in range(1, len(fields), 3):
+        name = fields[start].rpartition("_")[0]
+        for offset, axis in enumerate(AXES):
+            field = fields[start + offset]
+            if not name or field != f"{name}_{axis}":
+                expected = f"{name}_{axis}" if name else f"<sensor>_{axis}"
+                raise SensorFileError(
+                    f"{path}:1: header field {start + offset + 1} is {field!r}, "
+                    f"expected {expected!r}"
+                )
+        if name in names:
+            raise SensorFileError(f"{path}:1: sensor {name!r} appears twice in the header")
+        names.append(name)
+    return names
+
+
+def _parse_row(path, number, line, n_fields):
+    """Float64 values of one data line; SensorFileError ``file:line: message``."""
+    fields = line.split(",")
+    if len(fields) != n_fields:
+        raise SensorFileError(f"{path}:{number}: {len(fields)} fields, expected {n_fields}")
+    try:
+        return [float(field) for field in fields]
+    except ValueError:
+        bad = next(i for i, f in enumerate(fields) if not _is_number(f))
+        raise SensorFileError(
+            f"{path}:{number}: field {bad + 1} is {fields[bad].strip()!r}, not a number"
+        ) from None
+
+
+def _is_number(text):
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _check_table(path, table, line_numbers):
+    """Reject non-finite values (also after float32 conversion) and non-increasing times."""
+    finite = np.isfinite(table)
+    with np.errstate(over="ignore"):
+        finite[:, 1:] &= np.isfinite(table[:, 1:].astype(np.float32))
+    if not finite.all():
+        row, field = np.argwhere(~finite)[0]
+        raise SensorFileError(
+            f"{path}:{line_numbers[row]}: field {field + 1} is not finite ({table[row, field]})"
+        )
+    steps = np.diff(table[:, 0])
+    if np.any(steps <= 0):
+        row = int(np.argmax(steps <= 0)) + 1
+        raise SensorFileError(
+            f"{path}:{line_numbers[row]}: time {table[row, 0]} does not increase "
+            f"(previous {table[row - 1, 0]})"
+        )
+
+
+def read_sensor_csv(path, layout=None):
+    """Read a sensor CSV into a :class:`SensorRecording`.
+
+    With ``layout`` (a :class:`sensors.SensorLayout`, or anything with ``names``), the frames are
+    reordered to the layout's sensor order; a layout sensor missing from the file is an error,
+    file sensors the layout lacks are ignored. A truncated last line (fewer fields, or no line
+    end) is dropped with a warning. Blank lines are skipped. Raises SensorFileError
+    (``file:line: message``) for anything else that is wrong: bad header, wrong field count,
+    non-numeric or non-finite field, time not strictly increasing.
+    """
+    path = os.fspath(path)
+    try:
+        with open(path, encoding="utf-8", newline="") as handle:
+            text = handle.read()
+    except OSError as error:
+        raise SensorFileError(f"{path}: cannot read: {error.strerror or error}") from None
+    except UnicodeDecodeError as error:
+        raise SensorFileError(f"{path}: not a text file ({error.reason})") from None
+    lines = text.split("\n")
+    terminated = lines[-1] == ""
+    if terminated:
+        lines.pop()
+    lines = [line[:-1] if line.endswith("\r") else line for line in lines]
+    if not lines or not lines[0].strip():
+        raise SensorFileError(f"{path}:1: empty file, expected a header starting with 'time'")
+    names = _parse_header(path, lines[0])
+    n_fields = 1 + 3 * len(names)
+    rows, line_numbers = [], []
+    last = len(lines) - 1
+    for index in range(1, len(lines)):
+        line = lines[index]
+        if not line.strip():
+            continue
+        if index == last and (not terminated or line.count(",") < n_fields - 1):
+            warnings.warn(f"{path}:{index + 1}: truncated last line dropped", stacklevel=2)
+            break
+        rows.append(_parse_row(path, index + 1, line, n_fields))
+        line_numbers.append(index + 1)
+    table = np.array(rows, dtype=np.float64).reshape(len(rows), n_fields)
+    _check_table(path, table, line_numbers)
+    recording = SensorRecording(table[:, 0].copy(), table[:, 1:].astype(np.float32), names)
+    return recording if layout is None else _reorder(path, recording, list(layout.names))
+
+
+def _reorder(path, recording, wanted):
+    """The recording with the frame columns of the ``wanted`` sensors, in that order."""
+    missing = [name for name in wanted if name not in recording.sensor_names]
+    if missing:
+        raise SensorFileError(
+            f"{path}:1: sensor {missing[0]!r} of the layout is missing "
+            f"(the file has {', '.join(recording.sensor_names)})"
+        )
+    columns = [3 * recording.sensor_names.index(name) + a for name in wanted for a in range(3)]
+    return SensorRecording(recording.times, recording.frames[:, columns], wanted)
+
+
+def _exists_message(path):
+    return f"{path} already exists; refusing to overwrite it (pass overwrite=True)"
+
+
+class SensorCSVWriter:
+    """Write a sensor CSV incrementally: ``write(t, frame)`` per frame, then ``close()``.
+
+    ``sensor_names``: S names; ``frame``: (3S,) g. The header is written and synced at once.
+    :meth:`write` flushes and fsyncs whenever ``flush_interval`` seconds (wall clock) have passed
+    since the last sync, so with frames arriving steadily a crash loses at most that much; call
+    :meth:`flush` to sync explicitly. An existing file raises FileExistsError unless
+    ``overwrite=True``. Times must strictly increase (at the written precision, 1 us) and
+    readings be finite (ValueError otherwise), so every file written reads back. Also a context
+    manager.
+    """
+
+    def __init__(self, path, sensor_names, flush_interval=1.0, overwrite=False):
+        self.path = os.fspath(path)
+        self.sensor_names = check_sensor_names(sensor_names)
+        self.flush_interval = float(flush_interval)
+        self.frames_written = 0
+        self._last_time = -math.inf
+        try:
+            self._file = open(self.path, "w" if overwrite else "x", encoding="utf-8", newline="\n")
+        except FileExistsError:
+            raise FileExistsError(_exists_message(self.path)) from None
+        self._file.write(",".join(header_fields(self.sensor_names)) + "\n")
+        self.flush()
+
+    def write(self, t, frame):
+        """Append one row: time ``t`` s, ``frame`` (3S,) g."""
+        frame = np.asarray(frame, dtype=np.float32).reshape(-1)
+        if frame.shape != (3 * len(self.sensor_names),):
+            raise ValueError(f"frame has {frame.size} values, expected {3 * len(self.sensor_names)}")
+        if not np.all(np.isfinite(frame)):
+            raise ValueError(f"frame at t={t} has non-finite readings")
+        time_text = f"{float(t):.6f}"
+        if not float(time_text) > self._last_time:
+            raise ValueError(f"time {time_text} s does not increase (previous {self._last_time})")
+        self._file.write(time_text + "," + ",".join(f"{v:.9g}" for v in frame.tolist()) + "\n")
+        self._last_time = float(time_text)
+        self.frames_written += 1
+        if time.monotonic() - self._synced_at >= self.flush_interval:
+            self.flush()
+
+    def flush(self):
+        """Write buffered rows to the disk (flush and fsync)."""
+        self._file.flush()
+        os.fsync(self._file.fileno())
+        self._synced_at = time.monotonic()
+
+    def close(self):
+        """Flush, sync and close the file (idempotent)."""
+        if not self._file.closed:
+            self.flush()
+            self._file.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc_info):
+        self.close()
+
+
+def write_sensor_csv(path, times, frames, sensor_names, overwrite=False):
+    """Write ``times (n,)`` s and ``frames (n, 3S)`` g of ``sensor_names`` as a sensor CSV.
+
+    Same rules as :class:`SensorCSVWriter` (no silent overwrite, increasing times, finite
+    values). Written to ``<path>.part`` and renamed when complete, so an error never leaves a
+    partial file nor damages an existing one.
+    """
+    times = np.asarray(times, dtype=np.float64).reshape(-1)
+    frames = np.asarray(frames, dtype=np.float32)
+    if frames.ndim != 2 or len(frames) != len(times):
+        raise ValueError(f"expected frames ({len(times)}, 3S), got shape {frames.shape}")
+    path = os.fspath(path)
+    if not overwrite and os.path.exists(path):
+        raise FileExistsError(_exists_message(path))
+    partial = path + ".part"
+    writer = SensorCSVWriter(partial, sensor_names, overwrite=True)
+    try:
+        for t, frame in zip(times.tolist(), frames):
+            writer.write(t, frame)
+        writer.close()
+        os.replace(partial, path)
+    except BaseException:
+        writer.close()
+        os.remove(partial)
+        raise

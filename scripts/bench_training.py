@@ -1,0 +1,150 @@
+"""Training benchmark: time and peak memory of ``fit`` for 2k, 5k, 20k and 50k frames per method.
+
+Usage::
+
+    python scripts/bench_training.py [--methods lle pca knn ...] [--sizes 2000 5000 20000 50000]
+                                     [--work DIR] [--json OUT.json]
+
+The data is the embedded CMU set (42 takes, about 20k frames at 60 Hz) as a database simulated
+with seed 0; for sizes beyond it the takes are simulated again with seeds 1000, 2000, ... and the
+databases concatenated (the same motion with other sensor noise and dropouts). A size ``N`` is
+the first ``N`` frames. Each (method, size) is fitted in its own subprocess, one at a time, so
+its peak resident memory (``ru_maxrss``, which includes Python, numpy, scikit-learn and the
+loaded database) is its own. Figures are printed, not asserted.
+"""
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+DEFAULT_SIZES = (2000, 5000, 20000, 50000)
+EXTRA_SEED_STEP = 1000
+
+
+def build_data(path, n_frames):
+    """Write a database of at least ``n_frames`` frames (embedded takes, several seeds) to
+    ``path``; returns its frame count."""
+    from mocap_core.data import default_takes
+    from mocap_core.database import build_database
+
+    parts = []
+    while sum(p.n_frames for p in parts) < n_frames:
+        seed = EXTRA_SEED_STEP * len(parts)
+        parts.append(build_database(default_takes(), seed=seed, progress=True))
+    database = concatenate(parts)
+    database.save(path)
+    return database.n_frames
+
+
+def concatenate(databases):
+    """One database of the frames and takes of ``databases`` (same joints and layout), in order."""
+    from dataclasses import replace
+
+    first = databases[0]
+    offsets = np.cumsum([0] + [d.n_takes for d in databases[:-1]])
+    return replace(
+        first,
+        c=np.concatenate([d.c for d in databases]),
+        q=np.concatenate([d.q for d in databases]),
+        root_position=np.concatenate([d.root_position for d in databases]),
+        take=np.concatenate([d.take + o for d, o in zip(databases, offsets)]).astype(np.int32),
+        take_names=[f"{name}@{d.seed}" for d in databases for name in d.take_names],
+        take_actions=[a for d in databases for a in d.take_actions],
+        metadata={"parts": [d.metadata for d in databases]},
+    )
+
+
+def child(method, n_frames, database_path):
+    """Fit ``method`` on the first ``n_frames`` frames of the database; print a JSON line with
+    the fit time (s) and this process's peak RSS (MiB)."""
+    from mocap_core.database import load_database
+    from mocap_core.modelfile import create_model
+
+    database = load_database(database_path)
+    c, q, take = database.c[:n_frames], database.q[:n_frames], database.take[:n_frames]
+    start = time.perf_counter()
+    create_model(method).fit(c, q, takes=take)
+    seconds = time.perf_counter() - start
+    rss_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    print(json.dumps({"method": method, "frames": int(len(c)), "fit_s": seconds,
+                      "peak_rss_mib": rss_mib}))
+
+
+def measure(method, n_frames, database_path, timeout_s):
+    """Run :func:`child` in a subprocess -> its figures (``error`` set if it failed)."""
+    command = [sys.executable, __file__, "--child", method, str(n_frames), str(database_path)]
+    try:
+        done = subprocess.run(command, capture_output=True, text=True, timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        return {"method": method, "frames": n_frames, "error": f"over {timeout_s:g} s"}
+    if done.returncode != 0:
+        last = (done.stderr.strip().splitlines() or ["failed"])[-1]
+        return {"method": method, "frames": n_frames, "error": last}
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def table(rows, methods, sizes):
+    """A Markdown table: one row per method, per size ``fit s / peak MiB``."""
+    lines = ["| method | " + " | ".join(f"{n} frames" for n in sizes) + " |",
+             "|---|" + "---|" * len(sizes)]
+    for method in methods:
+        cells = []
+        for n in sizes:
+            row = next(r for r in rows if r["method"] == method and r["frames"] == n)
+            cells.append(row["error"] if "error" in row
+                         else f"{row['fit_s']:.1f} s / {row['peak_rss_mib']:.0f} MiB")
+        lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    from mocap_core.modelfile import METHODS
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS))
+    parser.add_argument("--sizes", nargs="+", type=int, default=list(DEFAULT_SIZES))
+    parser.add_argument("--work", type=Path, help="folder for the benchmark database "
+                        "(default: a temporary folder; an existing database there is reused)")
+    parser.add_argument("--timeout", type=float, default=1800.0, help="seconds per fit")
+    parser.add_argument("--json", type=Path, help="write the figures as JSON")
+    args = parser.parse_args(argv)
+    with tempfile.TemporaryDirectory() as scratch:
+        work = args.work or Path(scratch)
+        work.mkdir(parents=True, exist_ok=True)
+        database_path = work / "bench_training_db.npz"
+        available = _frames_in(database_path)
+        if available < max(args.sizes):
+            available = build_data(database_path, max(args.sizes))
+        print(f"database {database_path}: {available} frames at 60 Hz", flush=True)
+        rows = []
+        for method in args.methods:
+            for n_frames in args.sizes:
+                row = measure(method, n_frames, database_path, args.timeout)
+                rows.append(row)
+                print(json.dumps(row), flush=True)
+    print()
+    print(table(rows, args.methods, args.sizes))
+    if args.json is not None:
+        args.json.write_text(json.dumps(rows, indent=2) + "\n", encoding="utf-8")
+
+
+def _frames_in(database_path):
+    if not database_path.is_file():
+        return 0
+    from mocap_core.database import load_database
+
+    return load_database(database_path).n_frames
+
+
+if __name__ == "__main__":
+    if len(sys.argv) == 5 and sys.argv[1] == "--child":
+        child(sys.argv[2], int(sys.argv[3]), Path(sys.argv[4]))
+    else:
+        main()

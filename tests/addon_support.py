@@ -1,0 +1,91 @@
+"""Helpers for the add-on tests: import the repository as the extension package, isolate bpy.
+
+Outside an extension install the repository is not a package; :func:`import_addon` puts a
+temporary folder on ``sys.path`` holding a symlink ``lowcost_mocap -> <repository>`` and imports
+``lowcost_mocap.addon`` (so the add-on's relative ``..mocap_core`` imports resolve as they do in
+``bl_ext.<repo>.lowcost_mocap``). ``BLENDER_USER_RESOURCES`` points at a temporary folder before
+bpy is first imported; if another test file imported bpy earlier, that import decided it.
+"""
+
+import atexit
+import importlib
+import os
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = "lowcost_mocap"
+
+_TEMP = Path(tempfile.mkdtemp(prefix="mocap-addon-tests-"))
+atexit.register(shutil.rmtree, _TEMP, True)
+os.environ.setdefault("BLENDER_USER_RESOURCES", str(_TEMP / "blender-user"))
+
+
+def import_addon():
+    """The add-on package ``lowcost_mocap.addon`` (imported from this repository)."""
+    link = _TEMP / "path" / PACKAGE
+    if not link.exists():
+        link.parent.mkdir(parents=True, exist_ok=True)
+        link.symlink_to(REPO_ROOT, target_is_directory=True)
+    if str(link.parent) not in sys.path:
+        sys.path.insert(0, str(link.parent))
+    return importlib.import_module(f"{PACKAGE}.addon")
+
+
+def temp_dir():
+    """The tests' private temporary folder (removed at exit)."""
+    return _TEMP
+
+
+def empty_scene():
+    """Reset Blender to an empty factory scene; returns ``bpy.context.scene``."""
+    import bpy
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    return bpy.context.scene
+
+
+def make_armature(name, bones):
+    """An armature object ``name`` linked to the scene, with ``bones``.
+
+    ``bones``: list of ``(bone name, parent name or None, head (3,), tail (3,), roll rad)``
+    in armature space, parents first. Returns the object (in object mode).
+    """
+    import bpy
+
+    data = bpy.data.armatures.new(name)
+    obj = bpy.data.objects.new(name, data)
+    bpy.context.scene.collection.objects.link(obj)
+    bpy.context.view_layer.objects.active = obj
+    bpy.ops.object.mode_set(mode='EDIT')
+    for bone_name, parent, head, tail, roll in bones:
+        edit_bone = data.edit_bones.new(bone_name)
+        edit_bone.head, edit_bone.tail, edit_bone.roll = head, tail, roll
+        if parent:
+            edit_bone.parent = data.edit_bones[parent]
+    bpy.ops.object.mode_set(mode='OBJECT')
+    return obj
+
+
+def world_rotations(obj, bone_names):
+    """Posed and rest world orientations of ``bone_names``: two ``(B, 4)`` wxyz arrays."""
+    import bpy
+
+    bpy.context.view_layer.update()
+    world = obj.matrix_world.to_3x3().normalized()
+    posed = [tuple((world @ obj.pose.bones[b].matrix.to_3x3()).to_quaternion()) for b in bone_names]
+    rest = [tuple((world @ obj.data.bones[b].matrix_local.to_3x3()).to_quaternion())
+            for b in bone_names]
+    return np.array(posed), np.array(rest)
+
+
+def random_unit_quaternions(rng, shape, max_angle=1.2):
+    """Random unit quaternions ``shape + (4,)`` wxyz with rotation angles up to ``max_angle`` rad."""
+    axes = rng.normal(size=tuple(shape) + (3,))
+    axes /= np.linalg.norm(axes, axis=-1, keepdims=True)
+    angles = rng.uniform(0.0, max_angle, size=tuple(shape) + (1,))
+    return np.concatenate([np.cos(angles / 2), np.sin(angles / 2) * axes], axis=-1)

@@ -1,0 +1,37 @@
+"""Synthetic training data for the model tests: smooth joint rotations and tilt-like sensors.
+
+K joints rotate smoothly (sums of sinusoids of their rotation vectors); each of the S sensors sits
+on one joint and reads the gravity direction in that joint's frame (what an accelerometer at rest
+measures, in g), plus Gaussian noise. Deterministic for a given seed.
+"""
+
+import numpy as np
+
+from mocap_core import quat
+
+
+def rotation_vectors_to_quaternions(v):
+    """Rotation vectors ``(..., 3)`` rad -> unit quaternions ``(..., 4)`` wxyz."""
+    angle = np.linalg.norm(v, axis=-1, keepdims=True)
+    axis = v / np.maximum(angle, 1e-12)
+    return np.concatenate([np.cos(angle / 2), np.sin(angle / 2) * axis], axis=-1)
+
+
+def synthetic_data(n_frames=600, n_joints=4, n_sensors=8, noise_g=0.01, seed=0, fps=60.0):
+    """``(c (n, 3S) float32 g, q (n, 4K) float32)`` of one smooth synthetic take."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n_frames) / fps
+    freqs = rng.uniform(0.2, 1.0, size=(3, n_joints, 3))
+    phases = rng.uniform(0, 2 * np.pi, size=(3, n_joints, 3))
+    amps = rng.uniform(0.2, 0.7, size=(3, n_joints, 3))
+    vectors = sum(amps[i] * np.sin(2 * np.pi * freqs[i] * t[:, None, None] + phases[i])
+                  for i in range(3))
+    q = rotation_vectors_to_quaternions(vectors)
+    joint_of_sensor = np.arange(n_sensors) % n_joints
+    mount = rotation_vectors_to_quaternions(rng.normal(scale=0.5, size=(n_sensors, 3)))
+    gravity_up = np.array([0.0, 1.0, 0.0])
+    world_to_sensor = quat.conjugate(quat.multiply(q[:, joint_of_sensor], mount))
+    c = quat.rotate(world_to_sensor, gravity_up)
+    c = c + rng.normal(scale=noise_g, size=c.shape)
+    return (c.reshape(n_frames, -1).astype(np.float32),
+            q.reshape(n_frames, -1).astype(np.float32))

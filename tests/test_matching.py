@@ -1,0 +1,141 @@
+"""Temporal motion matching: a database take played back is matched to itself, state and files."""
+
+import io
+
+import numpy as np
+import pytest
+
+from mocap_core import quat
+from mocap_core.matching import MotionMatchingModel
+from mocap_core.neighbours import NeighbourIndex, blend_poses
+from model_data import synthetic_data
+
+TAKE_FRAMES = (300, 240, 360)
+
+
+@pytest.fixture(scope="module")
+def database():
+    """Three synthetic takes: ``(c, q, takes)``."""
+    parts = [synthetic_data(n_frames=n, seed=seed) for seed, n in enumerate(TAKE_FRAMES)]
+    c = np.concatenate([p[0] for p in parts])
+    q = np.concatenate([p[1] for p in parts])
+    takes = np.repeat(np.arange(len(TAKE_FRAMES)), TAKE_FRAMES)
+    return c, q, takes
+
+
+@pytest.fixture(scope="module")
+def model(database):
+    c, q, takes = database
+    return MotionMatchingModel(n_components=16).fit(c, q, takes)
+
+
+def angle_deg(a, b):
+    return np.degrees(quat.angle_between(a.reshape(len(a), -1, 4), b.reshape(len(b), -1, 4)))
+
+
+def test_take_played_back_is_matched_to_itself(model, database):
+    c, q, _ = database
+    first = TAKE_FRAMES[0]
+    frames = slice(first, first + TAKE_FRAMES[1])
+    synthesizer = model.synthesizer(smoothing=0.0)
+    followed = []
+    for t, frame in enumerate(c[frames]):
+        pose = synthesizer.step(frame)
+        followed.append(synthesizer.candidates[0])
+        assert angle_deg(pose[None], q[frames][t:t + 1]).max() < 1e-3
+    np.testing.assert_array_equal(followed, np.arange(frames.start, frames.stop))
+
+
+def test_candidates_advance_within_their_take_only(model):
+    ends = np.cumsum(TAKE_FRAMES) - 1
+    starts = ends - np.array(TAKE_FRAMES) + 1
+    assert np.all(model.next_[ends] == -1)
+    inner = np.setdiff1d(np.arange(len(model.next_)), ends)
+    np.testing.assert_array_equal(model.next_[inner], inner + 1)
+    for start, end in zip(starts, ends):
+        assert np.all(model.take_start_[start:end + 1] == start)
+
+
+def test_pool_and_costs_after_steps(model, database):
+    c, _, _ = database
+    synthesizer = model.synthesizer()
+    synthesizer.run(c[:50])
+    assert 0 < len(synthesizer.candidates) <= model.n_candidates
+    assert np.all(np.diff(synthesizer.costs) >= 0.0)
+    assert len(np.unique(synthesizer.candidates)) == len(synthesizer.candidates)
+    synthesizer.reset()
+    assert len(synthesizer.candidates) == 0
+
+
+def test_step_loop_equals_run_and_predict(model, database):
+    c, _, takes = database
+    frames = c[100:220]
+    loop = model.synthesizer()
+    stepped = np.array([loop.step(frame) for frame in frames])
+    np.testing.assert_array_equal(model.synthesizer().run(frames), stepped)
+    raw = model.synthesizer(smoothing=0.0).run(frames)
+    np.testing.assert_array_equal(model.predict(frames), raw)
+    # predict restarts at every take boundary
+    both = model.predict(c[200:400], takes[200:400])
+    np.testing.assert_array_equal(both[100:], model.predict(c[300:400]))
+
+
+def test_smoothing_makes_output_smoother(model, database):
+    c, _, _ = database
+    noisy = c[300:540] + np.random.default_rng(3).normal(scale=0.1, size=(240, 24))
+    raw = model.synthesizer(smoothing=0.0).run(noisy)
+    smooth = model.synthesizer(smoothing=0.7).run(noisy)
+    assert np.abs(np.diff(smooth, n=2, axis=0)).mean() < np.abs(np.diff(raw, n=2, axis=0)).mean()
+    with pytest.raises(ValueError, match="smoothing"):
+        model.synthesizer(smoothing=1.0)
+
+
+def test_kdtree_and_numpy_search_give_identical_output(model, database):
+    c, _, _ = database
+    frames = c[500:640] + np.random.default_rng(4).normal(scale=0.05, size=(140, 24))
+    with_tree = model.synthesizer(use_kdtree=True).run(frames)
+    brute = model.synthesizer(use_kdtree=False).run(frames)
+    assert model.neighbour_index(False).backend == "numpy"
+    np.testing.assert_array_equal(with_tree, brute)
+
+
+def test_model_arrays_round_trip_through_npz(model, database):
+    c, _, _ = database
+    buffer = io.BytesIO()
+    np.savez(buffer, **model.to_arrays())
+    buffer.seek(0)
+    with np.load(buffer, allow_pickle=False) as stored:
+        arrays = {name: stored[name] for name in stored.files}
+    assert all(a.dtype.kind in "fiu" for a in arrays.values())
+    loaded = MotionMatchingModel.from_arrays(arrays, model.get_params())
+    frames = c[:120]
+    np.testing.assert_array_equal(loaded.synthesizer().run(frames), model.synthesizer().run(frames))
+    assert loaded.get_params() == model.get_params()
+
+
+def test_wrong_frame_shape_is_refused(model):
+    with pytest.raises(ValueError, match="sensor frame"):
+        model.synthesizer().step(np.zeros(23))
+    with pytest.raises(ValueError, match="same n"):
+        MotionMatchingModel().fit(np.zeros((5, 24)), np.zeros((4, 8)))
+
+
+def test_neighbour_index_is_exact():
+    rng = np.random.default_rng(5)
+    points = rng.normal(size=(500, 6))
+    queries = rng.normal(size=(20, 6))
+    truth = np.argsort(np.linalg.norm(points[None] - queries[:, None], axis=2), axis=1)[:, :7]
+    for use_kdtree in (True, False):
+        index = NeighbourIndex(points, use_kdtree=use_kdtree)
+        rows, distances = index.query_many(queries, 7)
+        np.testing.assert_array_equal(rows, truth)
+        single, _ = index.query(queries[3], 7)
+        np.testing.assert_array_equal(single, truth[3])
+        assert np.all(np.diff(distances, axis=1) >= 0)
+
+
+def test_blend_of_one_pose_and_of_sign_flipped_copies():
+    q = quat.normalize(np.random.default_rng(6).normal(size=(2, 4))).reshape(-1)
+    np.testing.assert_allclose(blend_poses(q[None], [1.0]), q)
+    flipped = np.stack([q, -q, q])
+    assert angle_deg(blend_poses(flipped, [0.3, 0.3, 0.4])[None], q[None]).max() < 1e-6

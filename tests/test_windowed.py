@@ -1,0 +1,68 @@
+"""Windowed kNN: exact self-match, windows bounded by takes, streaming equals offline."""
+
+import io
+
+import numpy as np
+import pytest
+
+from mocap_core.windowed import WindowedKNNModel
+from model_data import synthetic_data
+
+
+@pytest.fixture(scope="module")
+def database():
+    parts = [synthetic_data(n_frames=200, seed=seed) for seed in (10, 11)]
+    c = np.concatenate([p[0] for p in parts])
+    q = np.concatenate([p[1] for p in parts])
+    return c, q, np.repeat([0, 1], 200)
+
+
+@pytest.fixture(scope="module")
+def model(database):
+    c, q, takes = database
+    return WindowedKNNModel(window=4, stride=2).fit(c, q, takes)
+
+
+def test_database_take_played_back_gives_its_own_poses(model, database):
+    c, q, takes = database
+    np.testing.assert_allclose(model.predict(c[200:], takes[200:]), q[200:], atol=1e-6)
+    np.testing.assert_allclose(model.synthesizer().run(c[200:]), q[200:], atol=1e-6)
+
+
+def test_windows_do_not_cross_takes(model, database):
+    c, _, takes = database
+    stored = model.windows_.reshape(len(c), 4, -1)
+    first_of_take_1 = model.standardize(c[200])
+    for lag in range(4):
+        np.testing.assert_allclose(stored[200, lag], first_of_take_1, rtol=1e-6)
+    together = model.predict(c, takes)
+    np.testing.assert_array_equal(together[200:], model.predict(c[200:]))
+
+
+def test_step_loop_equals_run_and_predict_without_smoothing(model, database):
+    c, _, _ = database
+    noisy = c[50:150] + np.random.default_rng(1).normal(scale=0.05, size=(100, 24))
+    loop = model.synthesizer(smoothing=0.5)
+    stepped = np.array([loop.step(frame) for frame in noisy])
+    np.testing.assert_array_equal(model.synthesizer(smoothing=0.5).run(noisy), stepped)
+    np.testing.assert_allclose(model.synthesizer().run(noisy), model.predict(noisy), atol=1e-12)
+
+
+def test_kdtree_and_numpy_search_agree(model, database):
+    c, _, _ = database
+    noisy = c[:80] + np.random.default_rng(2).normal(scale=0.05, size=(80, 24))
+    np.testing.assert_array_equal(model.synthesizer(use_kdtree=True).run(noisy),
+                                  model.synthesizer(use_kdtree=False).run(noisy))
+
+
+def test_round_trip_through_npz(model, database):
+    c, _, _ = database
+    buffer = io.BytesIO()
+    np.savez(buffer, **model.to_arrays())
+    buffer.seek(0)
+    with np.load(buffer, allow_pickle=False) as stored:
+        loaded = WindowedKNNModel.from_arrays({k: stored[k] for k in stored.files},
+                                              model.get_params())
+    np.testing.assert_array_equal(loaded.predict(c[:60]), model.predict(c[:60]))
+    with pytest.raises(ValueError, match="windows"):
+        WindowedKNNModel.from_arrays(model.to_arrays(), {**model.get_params(), "window": 3})
