@@ -41,6 +41,7 @@ class RuntimeState:
             self.live.stop()
             self.live = None
         self.stop_requested = False
+        self.status_shown_at = 0.0
         self._models.clear()
 
 

@@ -28,6 +28,8 @@ seed, metadata).
 
 import json
 import os
+import zipfile
+import zlib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -201,29 +203,27 @@ def load_database(path):
 def _read_npz(path):
     """Every array of the npz ``path`` as a dict, refusing pickles."""
     try:
-        with np.load(path, allow_pickle=False) as npz:
-            if not isinstance(npz, np.lib.npyio.NpzFile):
-                raise DatabaseError(f"{path}: not a database file (not an .npz archive)")
-            arrays = {}
-            for key in npz.files:
-                try:
-                    arrays[key] = npz[key]
-                except ValueError as error:
-                    raise DatabaseError(
-                        f"{path}: field '{key}' holds Python objects (pickles are refused)"
-                    ) from error
-            return arrays
-    except DatabaseError:
-        raise
+        npz = np.load(path, allow_pickle=False)
     except FileNotFoundError as error:
         raise DatabaseError(f"{path}: no such file") from error
-    except AttributeError as error:
-        raise DatabaseError(f"{path}: not a database file (not an .npz archive)") from error
-    except (OSError, ValueError, EOFError) as error:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as error:
         raise DatabaseError(f"{path}: not a database file (not a readable .npz: {error})") \
             from error
-    except Exception as error:  # zipfile.BadZipFile, zlib.error from a damaged member
-        raise DatabaseError(f"{path}: damaged database file ({error})") from error
+    if not isinstance(npz, np.lib.npyio.NpzFile):
+        raise DatabaseError(f"{path}: not a database file (not an .npz archive)")
+    with npz:
+        arrays = {}
+        for key in npz.files:
+            try:
+                arrays[key] = npz[key]
+            except ValueError as error:
+                raise DatabaseError(
+                    f"{path}: field '{key}' holds Python objects (pickles are refused)"
+                ) from error
+            except (zipfile.BadZipFile, zlib.error, EOFError, OSError) as error:
+                raise DatabaseError(f"{path}: damaged database: field '{key}' cannot be "
+                                    f"read ({error})") from error
+        return arrays
 
 
 def _read_meta(path, arrays):

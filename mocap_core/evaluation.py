@@ -395,6 +395,14 @@ def _unique_names(takes):
     return names
 
 
+def simulation_seeds(count):
+    """The first ``count`` evaluation seeds: ``1001, 1002, ...`` (:data:`DEFAULT_SEEDS` for 3),
+    far from the database's default training seeds ``0 .. n_takes - 1``."""
+    if count < 1:
+        raise MocapError(f"at least one simulation seed is needed, got {count}")
+    return tuple(DEFAULT_SEEDS[0] + i for i in range(count))
+
+
 def _check_seeds(packages, seeds):
     """Refuse an evaluation seed that simulated a model's training data."""
     if not seeds:
@@ -409,9 +417,9 @@ def _check_seeds(packages, seeds):
 
 def training_seeds(package):
     """Seeds that simulated the training database of ``package``: the database seed plus each
-    take's index (the database's rule), from the training metadata ``seed`` and ``takes`` (a
-    count or a list) -> ``list[int]`` (empty if unrecorded)."""
-    seed = package.metadata.get("seed")
+    take's index (the database's rule), from the training metadata ``database_seed`` and
+    ``takes`` (a count or a list of names) -> ``list[int]`` (empty if unrecorded)."""
+    seed = package.metadata.get("database_seed")
     takes = package.metadata.get("takes", 1)
     if not isinstance(seed, int) or isinstance(seed, bool):
         return []

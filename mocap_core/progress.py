@@ -4,6 +4,7 @@
 the ``with`` block) ends it. On a terminal the bar is redrawn in place (at most 10 times a second);
 when the stream is not a terminal (a pipe, a log file, a test) nothing is written until the end,
 then one final line ``<label>: <done>/<total> in <s> s``. ``enabled=False`` writes nothing at all.
+When the ``with`` block ends by an exception there is no final line (see :meth:`Progress.abort`).
 """
 
 import sys
@@ -51,8 +52,20 @@ class Progress:
         return self
 
     def __exit__(self, exc_type, exc, tb):
-        self.close()
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
         return False
+
+    def abort(self):
+        """End the bar after a failure: no final line, so the error message stands alone (on a
+        terminal the bar's line is ended first)."""
+        if self._closed:
+            return
+        self._closed = True
+        if self._interactive and self._last_draw >= 0:
+            self._write("\n")
 
     def _bar_line(self, item):
         fraction = self.done / self.total if self.total else 1.0

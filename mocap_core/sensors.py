@@ -62,21 +62,25 @@ class DeviceModel:
     jitter_s: float = 0.002
     drop_probability: float = 0.02
 
+    def step_counts(self):
+        """Quantization step per axis in counts, ``(3,)``: ``2 ** (10 - bits)``."""
+        return 2.0 ** (10 - np.asarray(self.bits, dtype=np.float64))
+
     def step_g(self):
-        """Quantization step per axis, ``(3,)`` g: ``2 ** (10 - bits) / counts_per_g``."""
-        return 2.0 ** (10 - np.asarray(self.bits, dtype=np.float64)) / np.asarray(
-            self.counts_per_g, dtype=np.float64
-        )
+        """Quantization step per axis, ``(3,)`` g: ``step_counts / counts_per_g``."""
+        return self.step_counts() / np.asarray(self.counts_per_g, dtype=np.float64)
 
     def digitize(self, values):
         """Clip ``values (m, 3)`` g at the range and quantize to the steps: ``(m, 3)`` float64 g.
 
         The clip limit is the largest step multiple within ``range_g``, so no output exceeds it.
         """
-        step = self.step_g()
-        top = np.floor(self.range_g / step + 1e-9)
-        steps = np.clip(np.round(np.asarray(values, dtype=np.float64) / step), -top, top)
-        return steps * step
+        counts_per_g = np.asarray(self.counts_per_g, dtype=np.float64)
+        step = self.step_counts()
+        top = np.floor(self.range_g * counts_per_g / step + 1e-9)
+        steps = np.round(np.asarray(values, dtype=np.float64) * counts_per_g / step)
+        g = np.clip(steps, -top, top) * step / counts_per_g
+        return np.clip(g, -self.range_g, self.range_g)
 
 
 #: Wii Remote (ADXL330): +-3 g, about 105 counts per g (EEPROM calibration: zero 0x209,
@@ -214,7 +218,7 @@ def resolve_bone(skeleton, bone):
     return None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class SensorStream:
     """Raw samples of one sensor: ``times (m,) float64`` s (increasing), ``values (m, 3) float32``
     g in the sensor frame."""

@@ -83,8 +83,8 @@ class SnapshotBuffer:
     def push_many(self, sensor, times, values):
         """Add many samples of one sensor at once: ``times`` (m,) s, ``values`` (m, 3) g.
 
-        Same result as calling :meth:`push` for each sample (the frame contents do not depend on
-        the order in which samples of not yet emitted frames arrive).
+        Same result as calling :meth:`push` for each sample in time order (the frame contents do
+        not depend on the order in which samples of not yet emitted frames arrive).
         """
         if not 0 <= sensor < self.n_sensors:
             raise IndexError(f"sensor {sensor} out of range 0..{self.n_sensors - 1}")
@@ -96,7 +96,7 @@ class SnapshotBuffer:
             return
         with self._lock:
             if self.start_time is None:
-                self.start_time = math.ceil(times[0] * self.fps - _FRAME_EPS) / self.fps
+                self.start_time = math.ceil(times.min() * self.fps - _FRAME_EPS) / self.fps
             offsets = np.ceil((times - self.start_time) * self.fps - _FRAME_EPS).astype(np.int64)
             offsets -= self._next_index
             on_time = offsets >= 0

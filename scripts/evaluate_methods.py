@@ -48,7 +48,7 @@ def training_database(path, parts):
 def main(argv=None):
     from mocap_core.commands.evaluation import fit_package
     from mocap_core.evaluation import (evaluate_packages, format_comparison, load_test_takes,
-                                       markdown_table, split_take_paths)
+                                       markdown_table, simulation_seeds, split_take_paths)
     from mocap_core.modelfile import METHODS, save_model
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -74,7 +74,7 @@ def main(argv=None):
         print(f"trained {method} in {fit_seconds[method]:.1f} s", flush=True)
 
     takes = load_test_takes(split_take_paths((args.split,)))
-    seeds = tuple(1001 + i for i in range(args.seeds))
+    seeds = simulation_seeds(args.seeds)
     result = evaluate_packages(packages, takes, seeds, labels=methods, progress=True)
     print(format_comparison(result.reports, methods))
     table = markdown_table(result.reports, methods)

@@ -45,7 +45,7 @@ def empty_scene():
     """Reset Blender to an empty factory scene; returns ``bpy.context.scene``."""
     import bpy
 
-    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.wm.read_homefile(use_empty=True)
     return bpy.context.scene
 
 
@@ -89,3 +89,64 @@ def random_unit_quaternions(rng, shape, max_angle=1.2):
     axes /= np.linalg.norm(axes, axis=-1, keepdims=True)
     angles = rng.uniform(0.0, max_angle, size=tuple(shape) + (1,))
     return np.concatenate([np.cos(angles / 2), np.sin(angles / 2) * axes], axis=-1)
+
+
+def shortest_takes(n):
+    """Paths of the ``n`` shortest embedded CMU takes (few frames: fast databases)."""
+    from lowcost_mocap.mocap_core.data import cmu_index
+
+    return [info.path for info in sorted(cmu_index(), key=lambda info: info.frames)[:n]]
+
+
+def small_model_files(method="knn"):
+    """A model trained on the 2 shortest embedded takes and a sensor CSV of the 3rd take.
+
+    Built once per process; returns ``(model path, sensor CSV path, bvh path of the CSV's take)``.
+    """
+    folder = _TEMP / f"model-{method}"
+    model_path, csv_path = folder / "model.npz", folder / "take.csv"
+    takes = shortest_takes(3)
+    if not model_path.exists():
+        from lowcost_mocap.mocap_core.database import build_database, read_take
+        from lowcost_mocap.mocap_core.modelfile import ModelPackage, create_model, save_model
+        from lowcost_mocap.mocap_core.sensorfile import write_sensor_csv
+        from lowcost_mocap.mocap_core.sensors import SensorLayout, simulate_readings
+
+        folder.mkdir(parents=True, exist_ok=True)
+        database = build_database(takes[:2], progress=False)
+        model = create_model(method).fit(database.c, database.q, database.take)
+        save_model(model_path, ModelPackage(
+            model=model, skeleton=database.skeleton, joint_names=list(database.joint_names),
+            layout=database.layout, fps=database.fps,
+            rest_root_position=database.root_position[0]))
+        motion, _ = read_take(takes[2])
+        layout = SensorLayout.default()
+        frames = simulate_readings(motion, layout, seed=1, fps=60.0)
+        write_sensor_csv(csv_path, np.arange(len(frames)) / 60.0, frames, layout.names)
+    return model_path, csv_path, takes[2]
+
+
+def cmu_rig(name="Rig", prefix="mixamorig:"):
+    """A Mixamo-named armature on the model's CMU skeleton, with its own bone axes and rolls.
+
+    Every joint of the model's skeleton becomes ``prefix + name`` (Left/Right kept), bones point
+    along +X of the parent with varying rolls, so rest axes differ from the model's armature.
+    """
+    import bpy
+
+    from lowcost_mocap.addon import rig
+    from lowcost_mocap.mocap_core.modelfile import load_model
+
+    model_path, _, _ = small_model_files()
+    skeleton = load_model(model_path).skeleton
+    source = rig.build_armature(skeleton, name + "_src", bpy.context.scene.collection)
+    bones = []
+    for j, joint in enumerate(skeleton.names):
+        bone = source.data.bones[joint]
+        head = tuple(bone.head_local)
+        tail = (head[0] + 0.05 + 0.01 * (j % 3), head[1] + 0.03, head[2] - 0.02 * (j % 2))
+        parent = skeleton.parents[j]
+        bones.append((prefix + joint, prefix + skeleton.names[parent] if parent >= 0 else None,
+                      head, tail, 0.3 * j))
+    bpy.data.objects.remove(source)
+    return make_armature(name, bones)

@@ -73,9 +73,11 @@ def test_bad_capture_lines_name_file_and_line(tmp_path, text, fragment):
 
 def test_decoding_a_capture_gives_the_live_g_values(tmp_path):
     remote = SimulatedRemote(accel_raw=(0x273, 0x272, 0x209), nunchuk_raw=(0x2CC, 0x200, 0x200))
+    remote.ignore_reads = 1  # the capture holds an unanswered read retried after a timeout ...
+    remote.busy_reads = 1  # ... and a busy reply retried
     path = tmp_path / "session.txt"
     live = capture_session(path, remote)
-    assert live.has_nunchuk
+    assert live.has_nunchuk and live.counters.busy == 1 and live.counters.timeouts == 1
     decoded = decode_capture(read_capture(path), path=str(path))
     assert decoded.sensor_names == ["wiimote", "nunchuk"]
     assert decoded.protocol.calibration == live.calibration

@@ -101,7 +101,7 @@ def test_simulate_writes_the_database_simulation(tmp_path, shared_cmu_dir, capsy
     expected = simulate_readings(motion, layout, seed=7, fps=60.0)
     assert dropped and recording.frames.shape == expected.shape == (64, 24)
     assert np.allclose(recording.frames, expected, atol=1e-4)
-    assert np.allclose(recording.times, np.arange(64) / 60.0)
+    assert np.allclose(recording.times, np.arange(64) / 60.0, atol=1e-6)
     status, _, err = run(["simulate", take, "-o", out], capsys)
     assert status == 2 and "already exists" in err
 

@@ -111,6 +111,8 @@ def test_missing_files_are_one_line_errors(files, tmp_path, capsys):
     assert status == 2 and err.count("\n") == 1 and "none.npz: no such file" in err
     status, _, err = run(["evaluate", files["knn"], "--test", tmp_path / "gone.bvh"], capsys)
     assert status == 2 and err.count("\n") == 1 and "gone.bvh: no such file" in err
+    status, _, err = run(["evaluate", files["knn"], "--test", TEST_TAKE, "--seeds", "0"], capsys)
+    assert status == 2 and err.count("\n") == 1 and "at least one simulation seed" in err
 
 
 def test_layout_mismatch_between_model_and_test_is_an_error(files, capsys):
@@ -155,3 +157,10 @@ def test_evaluation_of_the_truth_itself_scores_zero(files):
     assert evaluation._pooled([errors])["root_tilt_deg"] == pytest.approx(0.0, abs=1e-3)
     assert evaluation._pooled([errors])["jitter"] == pytest.approx(
         evaluation._pooled([errors])["jitter_ground_truth"])
+
+
+def test_evaluating_on_a_training_take_warns(files, capsys):
+    status, _, err = run(["evaluate", files["mean"], "--test", TRAIN_TAKE, "--seeds", "1"],
+                         capsys)
+    assert status == 0
+    assert "warning: mean was trained on 09_03" in err

@@ -110,3 +110,14 @@ def test_progress_disabled_writes_nothing():
     with Progress(5, "x", stream=stream, enabled=False) as bar:
         bar.update(5)
     assert bar.done == 5 and stream.getvalue() == ""
+
+
+def test_progress_after_a_failure_leaves_the_error_alone():
+    quiet, terminal = io.StringIO(), _Terminal()
+    for stream in (quiet, terminal):
+        with pytest.raises(RuntimeError):
+            with Progress(4, "build-db", stream=stream) as bar:
+                bar.update()
+                raise RuntimeError("bad take")
+    assert quiet.getvalue() == ""
+    assert terminal.getvalue().endswith("1/4\x1b[K\n")

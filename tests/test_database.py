@@ -101,8 +101,9 @@ def test_pose_is_the_resampled_motion_without_tpose(shared_cmu_dir, small):
     assert np.array_equal(small.root_position[part], motion.root_positions.astype(np.float32))
 
 
-def test_tpose_rule_on_every_cmu_take_and_other_files(shared_cmu_dir, repo_root):
-    for path in sorted(shared_cmu_dir.glob("*.bvh")):
+def test_tpose_rule_on_cmu_takes_and_other_files(shared_cmu_dir, repo_root):
+    """Every CMU take's T-pose is found (test_all_shared_takes); none is left once dropped."""
+    for path in sorted(shared_cmu_dir.glob("*.bvh"))[::8]:
         motion = read_bvh(path)
         assert has_tpose_frame(motion), path.name
         assert not has_tpose_frame(motion.drop_frames(1)), path.name
@@ -150,9 +151,9 @@ def test_folders_are_searched_recursively_for_compressed_takes(tmp_path, shared_
         lzma.compress((shared_cmu_dir / "08_01.bvh").read_bytes()))
     (tmp_path / "a" / "notes.txt").write_text("not a take")
     db = build_database([tmp_path], progress=False)
-    assert db.take_names == ["08_01", "09_03"]  # sorted by path: a/b/08_01 before a/09_03
-    assert db.take_actions == ["walk", "run"]
-    assert np.array_equal(db.q[db.take_slice(1)], small.q[small.take_slice(0)])
+    assert db.take_names == ["09_03", "08_01"]  # sorted by path: a/09_03... before a/b/08_01...
+    assert db.take_actions == ["run", "walk"]
+    assert np.array_equal(db.q, small.q)
 
 
 def test_embedded_default_takes_build(small):
@@ -369,3 +370,13 @@ def test_truncated_file(tmp_path, saved):
     cut.write_bytes(saved.read_bytes()[: saved.stat().st_size // 2])
     with pytest.raises(DatabaseError, match="cut.npz"):
         load_database(cut)
+
+
+def test_corrupted_member(tmp_path, saved):
+    raw = bytearray(saved.read_bytes())
+    middle = len(raw) // 2
+    raw[middle : middle + 64] = bytes(b ^ 0xFF for b in raw[middle : middle + 64])
+    corrupt = tmp_path / "corrupt.npz"
+    corrupt.write_bytes(bytes(raw))
+    with pytest.raises(DatabaseError, match="corrupt.npz.*(damaged|not a)"):
+        load_database(corrupt)

@@ -169,3 +169,15 @@ def test_across_seeds_gives_mean_and_spread():
                                             keys=("a", "b"))
     assert mean == {"a": 2.0, "b": None}
     assert spread == {"a": 1.0, "b": None}
+
+
+def test_markdown_table_shows_mean_and_spread_per_method():
+    metrics = dict(zip(evaluation.SCALAR_METRICS, [0.05, 20.0, 18.5, 4.25, 12.0, 4.8]))
+    spread = dict(zip(evaluation.SCALAR_METRICS, [0.001, 0.5, 0.25, 0.125, 1.0, 0.0]))
+    report = {**metrics, "spread": spread, "seeds": [1001, 1002], "frames": 100}
+    lines = evaluation.markdown_table([report, dict(report, seeds=[1001])],
+                                      ["knn", "one seed"]).splitlines()
+    assert lines[0].startswith("| method | normalized RMS |") and lines[1].startswith("|---|")
+    assert lines[2] == ("| knn | 0.0500 ± 0.0010 | 20.00 ± 0.50 | 18.50 ± 0.25 | 4.25 ± 0.12 "
+                        "| 12.00 ± 1.00 | 4.80 |")
+    assert lines[3] == "| one seed | 0.0500 | 20.00 | 18.50 | 4.25 | 12.00 | 4.80 |"

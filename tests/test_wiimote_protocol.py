@@ -299,3 +299,20 @@ def test_third_party_nunchuk_with_ff_calibration_uses_defaults():
     bench.run(100)
     assert bench.protocol.nunchuk_calibration is w.DEFAULT_NUNCHUK_CALIBRATION
     assert bench.kinds("nunchuk")
+
+
+def test_unplug_in_the_middle_of_the_extension_init_cancels_it():
+    remote = SimulatedRemote(nunchuk=False, interleave_data=False)
+    bench = Bench(remote)
+    bench.protocol.start()
+    bench.run(30)
+    remote.plug_nunchuk()
+    while not remote.outputs_with_id(0x17)[1:]:  # up to the extension id read
+        bench.run(1)
+    remote.unplug_nunchuk()
+    bench.run(30)
+    assert bench.protocol.extension == "none" and not bench.protocol.busy
+    assert remote.mode == 0x31 and bench.protocol.nunchuk_calibration is None
+    remote.plug_nunchuk()
+    bench.run(60)
+    assert bench.protocol.has_nunchuk and remote.mode == 0x35

@@ -99,15 +99,14 @@ def _wii_source(args):
 
 
 def _wait_for_remotes(source, seconds):
-    """Wait up to ``seconds`` s for the handshakes; returns the source's user messages."""
+    """Wait up to ``seconds`` s for the handshakes of the remotes found at start; returns the
+    source's user messages."""
+    from ..devices.hid_transport import find_remotes
+
     reader = source.reader
-    deadline = time.monotonic() + seconds
-    wanted = len({entry.remote for entry in source.assignment.entries})
-    while time.monotonic() < deadline:
-        settled = sum(1 for status in reader.remotes() if status.settled)
-        if settled >= min(wanted, reader.max_remotes) and settled:
-            break
-        time.sleep(0.05)
+    found = min(len(find_remotes(reader.last_enumeration)), reader.max_remotes)
+    if found:
+        reader.wait_ready(found, timeout=seconds)
     return source.messages()
 
 

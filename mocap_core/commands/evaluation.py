@@ -2,6 +2,7 @@
 always with the mean-pose baseline) and ``bench`` (synthesis latency, throughput, memory)."""
 
 import json
+import sys
 from pathlib import Path
 
 from ..errors import MocapError
@@ -56,14 +57,6 @@ def _add_common(parser):
                         help="plot the per-frame error of each method over the first take")
 
 
-def _seeds(count):
-    from ..evaluation import DEFAULT_SEEDS
-
-    if count < 1:
-        raise MocapError(f"--seeds must be at least 1, got {count}")
-    return tuple(DEFAULT_SEEDS[0] + i for i in range(count))
-
-
 def _write_json(path, document):
     try:
         Path(path).write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
@@ -74,14 +67,29 @@ def _write_json(path, document):
 
 def _evaluate(packages, labels, args):
     """Run the evaluation of ``packages`` on ``args.test``; write the plot if asked."""
-    from ..evaluation import evaluate_packages, load_test_takes, plot_frame_errors
+    from ..evaluation import (evaluate_packages, load_test_takes, plot_frame_errors,
+                              simulation_seeds)
 
+    seeds = simulation_seeds(args.seeds)
     takes = load_test_takes(args.test)
-    result = evaluate_packages(packages, takes, _seeds(args.seeds), labels=labels, progress=True)
+    _warn_training_overlap(packages, labels, takes)
+    result = evaluate_packages(packages, takes, seeds, labels=labels, progress=True)
     if args.plot is not None:
         plot_frame_errors(result, args.plot)
         print(f"wrote {args.plot}")
     return result
+
+
+def _warn_training_overlap(packages, labels, takes):
+    """Warn on stderr about test takes whose name is among a model's training takes."""
+    for package, label in zip(packages, labels):
+        trained = package.metadata.get("takes")
+        if not isinstance(trained, list):
+            continue
+        seen = sorted({take.name for take in takes} & {str(name) for name in trained})
+        if seen:
+            print(f"warning: {label} was trained on {', '.join(seen)}: those errors are "
+                  "training errors, not held-out ones", file=sys.stderr)
 
 
 def run_evaluate(args):
@@ -99,17 +107,22 @@ def run_evaluate(args):
 
 def fit_package(method, database, source="", **params):
     """Fit ``method`` (a key of ``METHODS``) with ``params`` on a :class:`~mocap_core.database.
-    Database` -> :class:`~mocap_core.modelfile.ModelPackage`; ``source`` names the database file
-    in the training metadata (``seed`` and ``takes`` are kept there, see
-    :func:`~mocap_core.evaluation.training_seeds`)."""
+    Database` -> :class:`~mocap_core.modelfile.ModelPackage`.
+
+    The rest root position is ``(0, median root height, 0)`` m of the database. The training
+    metadata holds ``database`` (``source``, the file name), ``database_seed``, ``takes`` (names)
+    and ``frames``: :func:`~mocap_core.evaluation.training_seeds` reads them.
+    """
+    import numpy as np
+
     from ..modelfile import ModelPackage, create_model
 
     model = create_model(method, **params).fit(database.c, database.q, takes=database.take)
+    height = float(np.median(database.root_position[:, 1])) if database.n_frames else 0.0
     return ModelPackage(model=model, skeleton=database.skeleton,
                         joint_names=list(database.joint_names), layout=database.layout,
-                        fps=database.fps,
-                        rest_root_position=database.root_position[0].astype(float),
-                        metadata={"database": str(source), "seed": int(database.seed),
+                        fps=database.fps, rest_root_position=np.array([0.0, height, 0.0]),
+                        metadata={"database": str(source), "database_seed": int(database.seed),
                                   "takes": list(database.take_names),
                                   "frames": int(database.n_frames)})
 

@@ -123,11 +123,12 @@ class DecodedCapture:
     protocol: WiimoteProtocol
 
 
-def decode_capture(records, fps=60.0, path="<capture>"):
+def decode_capture(records, fps=60.0, path="<capture>", op_timeout=1.0):
     """Run the ``in`` reports of one remote's capture through the live decoding path.
 
-    The protocol starts as the reader does, its output reports are discarded, and its memory
-    operations never time out (the remote's answers are in the capture, retries included).
+    The protocol starts as the reader does and its output reports are discarded; time is the
+    capture's, so its memory operations time out, retry and give up (``op_timeout`` s, the
+    reader's default) as they did live, and every retry's answer is in the capture.
     Raises :class:`DeviceError` when the capture holds no accelerometer sample.
     """
     records = sorted((r for r in records if r.direction == "in"), key=lambda r: r.time)
@@ -137,11 +138,12 @@ def decode_capture(records, fps=60.0, path="<capture>"):
     now = [records[0].time]
     protocol = WiimoteProtocol(0, send=lambda report: None, clock=lambda: now[0],
                                on_sample=lambda kind, t, g: samples[kind].append((t, g)),
-                               op_timeout=math.inf, status_interval=math.inf)
+                               op_timeout=op_timeout, status_interval=math.inf)
     protocol.start()
     for record in records:
         now[0] = record.time
         protocol.handle(record.data, record.time)
+        protocol.tick(record.time)
     if not samples["wiimote"]:
         raise DeviceError(f"{path}: no accelerometer data decoded ({protocol.counters.reports} "
                           f"reports, {protocol.counters.garbage} garbage; calibration reply missing?)")

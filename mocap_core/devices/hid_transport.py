@@ -15,7 +15,10 @@ VENDOR_ID = 0x057E
 PRODUCT_IDS = (0x0306, 0x0330)  # RVL-CNT-01, RVL-CNT-01-TR
 BUS_NAMES = {1: "USB", 2: "Bluetooth"}
 
-#: The udev rule giving the logged-in user access to the remotes' /dev/hidraw nodes.
+#: The udev rules giving the logged-in user access to the remotes' /dev/hidraw nodes. The
+#: KERNELS lines match remotes paired natively over Bluetooth (HID device names
+#: ``0005:057E:0306.NNNN``, bus 0005 = Bluetooth); the ATTRS line matches USB adapters such as
+#: the Mayflash DolphinBar (Dolphin's rule). Not yet checked on hardware.
 UDEV_RULE = (
     'KERNEL=="hidraw*", KERNELS=="0005:057E:0306.*", TAG+="uaccess"\n'
     'KERNEL=="hidraw*", KERNELS=="0005:057E:0330.*", TAG+="uaccess"\n'

@@ -83,6 +83,8 @@ class RemoteLink:
                 self.service_once()
         except Disconnected as error:
             log.info("remote %d (%s) disconnected: %s", self.slot + 1, self.serial, error)
+        except Exception:  # a bug must not take the other remotes down: drop, then reconnect
+            log.exception("remote %d (%s): reader thread failed", self.slot + 1, self.serial)
         finally:
             self.connected = False
             self.transport.close()
@@ -98,6 +100,7 @@ class RemoteLink:
         self.protocol.tick()
 
     def status(self):
+        """A :class:`RemoteStatus` snapshot."""
         protocol = self.protocol
         return RemoteStatus(self.slot, self.serial, self.info.display_path, self.connected,
                             self.connected and protocol.ready, protocol.extension,

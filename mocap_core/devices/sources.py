@@ -219,7 +219,7 @@ class WiiSource(SensorSource):
                 name=self.names[index], connected=bool(remote and remote.connected),
                 stale=True if frame is None else bool(frame.stale[index]),
                 battery=None if remote is None else remote.battery,
-                rate_hz=len(arrivals) / RATE_WINDOW_S))
+                rate_hz=_rate(arrivals)))
         return result
 
     def messages(self):
@@ -243,6 +243,13 @@ class WiiSource(SensorSource):
                 level = "" if status.battery is None else f" ({status.battery:.0%})"
                 messages.append(f"remote {player} ({status.serial}): battery low{level}")
         return messages
+
+
+def _rate(arrivals):
+    """Readings per second from the arrival times (s) of the last :data:`RATE_WINDOW_S`."""
+    if len(arrivals) < 2 or arrivals[-1] <= arrivals[0]:
+        return 0.0
+    return (len(arrivals) - 1) / (arrivals[-1] - arrivals[0])
 
 
 class _ArraySource(SensorSource):
@@ -304,7 +311,7 @@ def _frame_rate(times, path):
 
     if len(times) < 2:
         raise SensorFileError(f"{path}: a replay needs at least 2 frames, got {len(times)}")
-    return 1.0 / float(np.median(np.diff(times)))
+    return (len(times) - 1) / float(times[-1] - times[0])
 
 
 class ReplaySource(_ArraySource):

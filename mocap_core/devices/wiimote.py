@@ -293,6 +293,7 @@ class _MemoryOp:
     busy: int = 0
 
     def report(self):
+        """The output report (bytes) that starts this operation."""
         if self.kind == "read":
             return read_memory_report(self.space, self.address, self.length)
         return write_memory_report(self.space, self.address, self.payload)

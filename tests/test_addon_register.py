@@ -1,0 +1,50 @@
+"""Registering and unregistering everything (bpy 4.5.15 hangs at exit if anything stays)."""
+
+import bpy
+import pytest
+
+from addon_support import empty_scene, import_addon
+
+addon = import_addon()
+from lowcost_mocap.addon import operators, panels, properties  # noqa: E402
+
+
+def registered(cls):
+    return cls.is_registered
+
+
+def test_register_adds_everything_and_unregister_removes_it_all():
+    empty_scene()
+    for _ in range(2):  # a second cycle works too (enable, disable, enable again)
+        addon.register()
+        try:
+            assert all(registered(cls) for cls in addon.CLASSES)
+            assert hasattr(bpy.context.scene, "lowcost_mocap")
+            assert {p.bl_category for p in panels.CLASSES} == {"Mocap"}
+            assert {p.bl_space_type for p in panels.CLASSES} == {"VIEW_3D"}
+            assert all(op.bl_idname.startswith("mocap.") for op in operators.CLASSES)
+            assert bpy.context.scene.lowcost_mocap.live.take_name == "Take"
+        finally:
+            addon.unregister()
+        assert not any(cls.is_registered for cls in addon.CLASSES)
+        assert not hasattr(bpy.types.Scene, "lowcost_mocap")
+
+
+def test_every_concern_has_its_own_property_group():
+    groups = {cls.__name__ for cls in properties.CLASSES}
+    assert {"MocapModelSettings", "MocapSourceSettings", "MocapRigSettings",
+            "MocapLiveSettings", "MocapBakeSettings"} <= groups
+
+
+def test_operators_report_missing_settings_instead_of_failing():
+    empty_scene()
+    addon.register()
+    try:
+        for operator in (bpy.ops.mocap.bake, bpy.ops.mocap.load_model, bpy.ops.mocap.bone_map_auto,
+                         bpy.ops.mocap.create_armature):
+            with pytest.raises(RuntimeError, match="choose a model file"):
+                operator()
+        assert not bpy.ops.mocap.live_stop.poll()
+        assert not bpy.ops.mocap.record_start.poll()
+    finally:
+        addon.unregister()
