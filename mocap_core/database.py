@@ -232,8 +232,9 @@ def _read_meta(path, arrays):
     if fmt is None or fmt.shape != () or fmt.dtype.kind != "U" or str(fmt) != FORMAT:
         raise DatabaseError(f"{path}: not a database file (field 'format' is not '{FORMAT}')")
     version = arrays.get("version")
-    if version is None or version.shape != () or version.dtype.kind not in "iu":
-        raise DatabaseError(f"{path}: field 'version' missing or not an integer")
+    if version is None or version.shape != () or version.dtype.kind not in "iu" \
+            or int(version) < 1:
+        raise DatabaseError(f"{path}: field 'version' missing or not a positive integer")
     if int(version) > VERSION:
         raise DatabaseError(
             f"{path}: database version {int(version)} is newer than this program reads "
@@ -304,9 +305,10 @@ def _database_from(path, arrays, meta):
         raise DatabaseError(f"{path}: damaged database: meta field 'take_actions' has "
                             f"{len(take_actions)} entries for {len(take_names)} takes")
     try:
-        layout = SensorLayout.from_json(json.dumps(meta.get("layout")))
+        layout = SensorLayout.from_json(json.dumps(meta.get("layout")),
+                                        source=f"{path}: damaged database: meta field 'layout'")
     except MocapError as error:
-        raise DatabaseError(f"{path}: damaged database: meta field 'layout': {error}") from error
+        raise DatabaseError(str(error)) from error
 
     n_joints = len(skeleton_names)
     parents = _array_field(path, arrays, "parents", "iu", (n_joints,))
@@ -465,8 +467,9 @@ def build_database(inputs, fps=60.0, seed=0, layout=None, joint_names=None, prog
             motion, dropped = read_take(path)
             if skeleton is None:
                 skeleton = motion.skeleton
-                joint_names = _checked_joints(path, skeleton, joint_names or
-                                              default_joint_set(skeleton))
+                joint_names = _checked_joints(
+                    path, skeleton,
+                    default_joint_set(skeleton) if joint_names is None else joint_names)
             elif not same_hierarchy(skeleton, motion.skeleton):
                 raise DatabaseError(f"{path}: joint hierarchy differs from the first take "
                                     f"({files[0]}); all takes of a database must share it")
@@ -496,7 +499,7 @@ def _build_take(path, motion, layout, joint_names, fps, take_seed, strike_joint)
     resampled = motion.resample(fps)
     recording = sensor_csv_beside(path)
     if recording is None:
-        c = _simulated_frames(path, motion, layout, take_seed, fps, resampled.n_frames)
+        c = simulate_take(path, motion, layout, take_seed, fps)
         meta = {"sensors": "simulated", "seed": take_seed}
     else:
         c, offset = _recorded_frames(path, recording, resampled, layout, strike_joint)
@@ -517,14 +520,16 @@ def _build_take(path, motion, layout, joint_names, fps, take_seed, strike_joint)
     return arrays, meta
 
 
-def _simulated_frames(path, motion, layout, take_seed, fps, n_frames):
+def simulate_take(path, motion, layout, seed, fps=60.0):
+    """``sensors.simulate_readings`` of the take ``motion`` read from ``path``: ``(n, 3S) float32``
+    g at ``fps``, frame k pairing with frame k of ``motion.resample(fps)``. A take that does not
+    fit the layout (a sensor's bone missing) raises :class:`DatabaseError` naming ``path``."""
     from .sensors import simulate_readings
 
-    c = simulate_readings(motion, layout, seed=take_seed, fps=fps)
-    if c.shape != (n_frames, layout.n_channels):
-        raise DatabaseError(f"{path}: simulated readings have shape {c.shape}, expected "
-                            f"({n_frames}, {layout.n_channels})")
-    return c
+    try:
+        return simulate_readings(motion, layout, seed=seed, fps=fps)
+    except MocapError as error:
+        raise DatabaseError(f"{path}: {error}") from error
 
 
 def _recorded_frames(path, csv_path, resampled, layout, strike_joint):

@@ -13,6 +13,8 @@ Training (``ManifoldModel.fit``, scikit-learn and scipy imported here only):
    solver, and the other frames are placed by ``LocallyLinearEmbedding.transform`` (barycentric
    weights of their nearest landmarks): the cost of the eigen problem is bounded by the landmark
    count (memory ``landmarks^2`` doubles), the rest is linear in the frame count.
+   Fitting runs with BLAS and OpenMP limited to one thread (see
+   :func:`~mocap_core.rbf.single_threaded_fit`).
 4. A ``GaussianMixture`` (full covariances) over the standardized embedding; ``n_clusters=None``
    picks the count in ``2 .. max_clusters`` with the lowest BIC (at most one cluster per 20
    frames). Its labels split the frames into clusters; empty clusters are dropped.
@@ -28,7 +30,7 @@ likelihood under each kept cluster (normalized to sum to one), renormalize per j
 
 import numpy as np
 
-from .rbf import GaussianRBF, squared_distances
+from .rbf import GaussianRBF, single_threaded_fit, squared_distances
 from .synthesis import ManifoldSynthesizer, align_pose, mean_pose, normalize_pose
 
 #: Standard deviations below this (in g) count as a constant channel and are not scaled.
@@ -134,12 +136,13 @@ class ManifoldModel:
         x = (c - self.c_mean_) / self.c_scale_
         self.pose_reference_ = mean_pose(normalize_pose(q))
         y = align_pose(normalize_pose(q), self.pose_reference_)
-        labels = self._cluster(self._embed(y))
-        self.n_clusters_ = int(labels.max()) + 1
-        self.cluster_sizes_ = np.bincount(labels, minlength=self.n_clusters_).astype(np.int64)
-        self._fit_gates(x, labels)
-        self.rbfs_ = [GaussianRBF(**self._rbf_params()).fit(x[labels == k], y[labels == k])
-                      for k in range(self.n_clusters_)]
+        with single_threaded_fit():
+            labels = self._cluster(self._embed(y))
+            self.n_clusters_ = int(labels.max()) + 1
+            self.cluster_sizes_ = np.bincount(labels, minlength=self.n_clusters_).astype(np.int64)
+            self._fit_gates(x, labels)
+            self.rbfs_ = [GaussianRBF(**self._rbf_params()).fit(x[labels == k], y[labels == k])
+                          for k in range(self.n_clusters_)]
         return self
 
     def _rbf_params(self):

@@ -25,6 +25,24 @@ The network of the method (Xie et al., section "RBF networks"):
 import numpy as np
 
 
+def single_threaded_fit():
+    """Context manager limiting BLAS and OpenMP to one thread while fitting (scikit-learn).
+
+    The fits are many small problems (3x3 to 200x200 solves, k-means, mixtures), for which
+    thread start-up and contention cost more than they give: on a loaded 2-core machine a
+    Gaussian mixture fit ran 10x faster single-threaded. scipy and the scikit-learn modules the
+    models use are imported first, so that their libraries are loaded and limited too.
+    """
+    import scipy.linalg  # noqa: F401  (loads scipy's BLAS before limiting it)
+    import sklearn.cluster  # noqa: F401  (loads scikit-learn's OpenMP runtime)
+    import sklearn.decomposition  # noqa: F401
+    import sklearn.manifold  # noqa: F401
+    import sklearn.mixture  # noqa: F401
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1)
+
+
 def squared_distances(x, centers):
     """Squared Euclidean distances, ``(n, D)`` x ``(M, D)`` -> ``(n, M)`` float64, clipped at 0."""
     x = np.asarray(x, dtype=np.float64)
@@ -73,10 +91,11 @@ class GaussianRBF:
         if x.ndim != 2 or y.ndim != 2 or len(x) != len(y) or len(x) == 0:
             raise ValueError(f"GaussianRBF.fit needs x (n, D) and y (n, P) with n > 0, "
                              f"got {x.shape} and {y.shape}")
-        self.y_mean_ = y.mean(axis=0)
-        self.centers_ = self._choose_centers(x)
-        self.sigmas_ = self._widths(self.centers_)
-        self.weights_ = self._solve_weights(x, y - self.y_mean_)
+        with single_threaded_fit():
+            self.y_mean_ = y.mean(axis=0)
+            self.centers_ = self._choose_centers(x)
+            self.sigmas_ = self._widths(self.centers_)
+            self.weights_ = self._solve_weights(x, y - self.y_mean_)
         return self
 
     def _choose_centers(self, x):

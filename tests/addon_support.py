@@ -16,12 +16,21 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = "lowcost_mocap"
 
 _TEMP = Path(tempfile.mkdtemp(prefix="mocap-addon-tests-"))
 atexit.register(shutil.rmtree, _TEMP, True)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def remove_addon_temp_dir():
+    """Remove the private temporary folder at the end of the session (the conftest's exit guard
+    leaves with ``os._exit``, which skips ``atexit``). Import it into each test module."""
+    yield
+    shutil.rmtree(_TEMP, ignore_errors=True)
 os.environ.setdefault("BLENDER_USER_RESOURCES", str(_TEMP / "blender-user"))
 
 

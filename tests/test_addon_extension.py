@@ -1,24 +1,57 @@
 """The built extension package installs into bpy, registers its operators and panels, and
-disables and uninstalls cleanly."""
+disables and uninstalls cleanly, with nothing left registered.
 
+The install runs in a fresh Python process with its own ``BLENDER_USER_RESOURCES`` (other tests
+reload Blender's home file, which resets the extension repositories of this process); that
+process must also exit by itself, which bpy 4.5.15 only does when nothing stays registered.
+"""
+
+import json
 import os
 import subprocess
 import sys
+import textwrap
+import zipfile
 from pathlib import Path
 
 import pytest
 
-from addon_support import REPO_ROOT, import_addon, temp_dir
+from addon_support import remove_addon_temp_dir  # noqa: F401  (session fixture)
+from addon_support import REPO_ROOT, temp_dir
 
-import_addon()
-import addon_utils  # noqa: E402
-import bpy  # noqa: E402
+INSTALL_SCRIPT = textwrap.dedent('''
+    import json, sys
+    from pathlib import Path
+    import bpy
+    import addon_utils
 
-MODULE = "bl_ext.user_default.lowcost_mocap"
-OPERATORS = ["MOCAP_OT_live", "MOCAP_OT_bake", "MOCAP_OT_load_model", "MOCAP_OT_train_model",
-             "MOCAP_OT_bone_map_auto", "MOCAP_OT_record_start", "MOCAP_OT_devices_scan"]
-PANELS = ["VIEW3D_PT_mocap_model", "VIEW3D_PT_mocap_source", "VIEW3D_PT_mocap_rig",
-          "VIEW3D_PT_mocap_live", "VIEW3D_PT_mocap_bake"]
+    MODULE = "bl_ext.user_default.lowcost_mocap"
+    NAMES = ["MOCAP_OT_live", "MOCAP_OT_bake", "MOCAP_OT_load_model", "MOCAP_OT_train_model",
+             "MOCAP_OT_bone_map_auto", "MOCAP_OT_record_start", "MOCAP_OT_devices_scan",
+             "VIEW3D_PT_mocap_model", "VIEW3D_PT_mocap_source", "VIEW3D_PT_mocap_rig",
+             "VIEW3D_PT_mocap_live", "VIEW3D_PT_mocap_bake"]
+    report = {}
+    result = bpy.ops.extensions.package_install_files(
+        filepath=sys.argv[1], repo="user_default", enable_on_install=True)
+    report["install"] = sorted(result)
+    report["enabled"] = MODULE in {a.module for a in bpy.context.preferences.addons}
+    report["found"] = [n for n in NAMES if hasattr(bpy.types, n)]
+    report["category"] = getattr(getattr(bpy.types, "VIEW3D_PT_mocap_rig", None), "bl_category", None)
+    report["module"] = getattr(getattr(bpy.types, "MOCAP_OT_bake", None), "__module__", "")
+    report["scene_settings"] = hasattr(bpy.types.Scene, "lowcost_mocap")
+    addon_utils.disable(MODULE, default_set=True)
+    report["left_after_disable"] = [n for n in NAMES if hasattr(bpy.types, n)]
+    report["scene_settings_after_disable"] = hasattr(bpy.types.Scene, "lowcost_mocap")
+    repos = bpy.context.preferences.extensions.repos
+    index = next(i for i, repo in enumerate(repos) if repo.module == "user_default")
+    report["uninstall"] = sorted(bpy.ops.extensions.package_uninstall(
+        repo_index=index, pkg_id="lowcost_mocap"))
+    folder = Path(bpy.utils.user_resource("EXTENSIONS", path="user_default")) / "lowcost_mocap"
+    report["folder"] = str(folder)
+    report["folder_left"] = folder.exists()
+    report["enabled_after"] = MODULE in {a.module for a in bpy.context.preferences.addons}
+    print("REPORT " + json.dumps(report))
+''')
 
 
 @pytest.fixture(scope="module")
@@ -35,8 +68,6 @@ def package_zip():
 
 
 def test_package_holds_the_add_on_but_no_tests_or_scripts(package_zip):
-    import zipfile
-
     names = zipfile.ZipFile(package_zip).namelist()
     assert "blender_manifest.toml" in names and "__init__.py" in names
     assert "addon/live.py" in names and "mocap_core/quat.py" in names
@@ -44,31 +75,18 @@ def test_package_holds_the_add_on_but_no_tests_or_scripts(package_zip):
     assert not [n for n in names if "__pycache__" in n]
 
 
-def user_repo_index():
-    repos = bpy.context.preferences.extensions.repos
-    return next(i for i, repo in enumerate(repos) if repo.module == "user_default")
-
-
 def test_install_enable_disable_uninstall(package_zip):
-    result = bpy.ops.extensions.package_install_files(
-        filepath=str(package_zip), repo="user_default", enable_on_install=True)
-    assert result == {'FINISHED'}
-    try:
-        assert MODULE in {addon.module for addon in bpy.context.preferences.addons}
-        for name in OPERATORS + PANELS:
-            assert hasattr(bpy.types, name), name
-        assert bpy.types.VIEW3D_PT_mocap_rig.bl_category == "Mocap"
-        assert hasattr(bpy.types.Scene, "lowcost_mocap")
-        assert bpy.types.MOCAP_OT_bake.__module__.startswith(MODULE)
-    finally:
-        addon_utils.disable(MODULE, default_set=True)
-    for name in OPERATORS + PANELS:
-        assert not hasattr(bpy.types, name), name
-    assert not hasattr(bpy.types.Scene, "lowcost_mocap")
-    result = bpy.ops.extensions.package_uninstall(repo_index=user_repo_index(),
-                                                  pkg_id="lowcost_mocap")
-    assert result == {'FINISHED'}
-    installed = Path(bpy.utils.user_resource('EXTENSIONS', path="user_default")) / "lowcost_mocap"
-    assert str(installed).startswith(os.environ["BLENDER_USER_RESOURCES"])  # isolated config
-    assert not installed.exists()
-    assert MODULE not in {addon.module for addon in bpy.context.preferences.addons}
+    user = temp_dir() / "extension-user"
+    env = {**os.environ, "BLENDER_USER_RESOURCES": str(user)}
+    result = subprocess.run([sys.executable, "-c", INSTALL_SCRIPT, str(package_zip)], env=env,
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    line = next(l for l in result.stdout.splitlines() if l.startswith("REPORT "))
+    report = json.loads(line[len("REPORT "):])
+    assert report["install"] == ["FINISHED"] and report["enabled"]
+    assert len(report["found"]) == 12 and report["category"] == "Mocap"
+    assert report["module"].startswith("bl_ext.user_default.lowcost_mocap.addon")
+    assert report["scene_settings"]
+    assert report["left_after_disable"] == [] and not report["scene_settings_after_disable"]
+    assert report["uninstall"] == ["FINISHED"] and not report["folder_left"]
+    assert report["folder"].startswith(str(user)) and not report["enabled_after"]

@@ -5,6 +5,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from addon_support import remove_addon_temp_dir  # noqa: F401  (session fixture)
 from addon_support import cmu_rig, empty_scene, import_addon, small_model_files, temp_dir
 
 addon = import_addon()

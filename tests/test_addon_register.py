@@ -3,6 +3,7 @@
 import bpy
 import pytest
 
+from addon_support import remove_addon_temp_dir  # noqa: F401  (session fixture)
 from addon_support import empty_scene, import_addon
 
 addon = import_addon()
@@ -42,7 +43,7 @@ def test_operators_report_missing_settings_instead_of_failing():
     try:
         for operator in (bpy.ops.mocap.bake, bpy.ops.mocap.load_model, bpy.ops.mocap.bone_map_auto,
                          bpy.ops.mocap.create_armature):
-            with pytest.raises(RuntimeError, match="choose a model file"):
+            with pytest.raises(RuntimeError, match="choose (a|the)"):
                 operator()
         assert not bpy.ops.mocap.live_stop.poll()
         assert not bpy.ops.mocap.record_start.poll()

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from addon_support import remove_addon_temp_dir  # noqa: F401  (session fixture)
 from addon_support import (empty_scene, import_addon, make_armature, random_unit_quaternions,
                            temp_dir, world_rotations)
 

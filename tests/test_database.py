@@ -137,6 +137,30 @@ def test_other_exporters(repo_root):
     assert np.allclose(quaternion_norms(db_cm.q), 1.0, atol=1e-5)
 
 
+def test_mixamo_export_with_a_layout_of_its_bones(repo_root):
+    """A Mixamo-style file (``mixamorig:`` names, CRLF): sensor bones resolve through aliases."""
+    default = SensorLayout.default()
+    layout = SensorLayout([spec for spec in default.sensors if not spec.name.startswith("right_")
+                           or spec.name.endswith(("shin", "thigh"))])
+    db = build_database([repo_root / "tests/data/mixamo_like_crlf.bvh"], layout=layout,
+                        progress=False)
+    assert db.c.shape == (7, 18)  # 4 frames at 30 fps: 0.1 s at 60 fps
+    assert db.skeleton.names[0] == "mixamorig:Hips"
+    assert not any("HeadTop_End" in name or "Index" in name for name in db.joint_names)
+    assert np.all(np.isfinite(db.c))
+
+
+def test_a_take_without_the_sensor_bones_names_the_file(tmp_path):
+    take = tmp_path / "arm_only.bvh"
+    take.write_text("HIERARCHY\nROOT Base\n{\n OFFSET 0 0 0\n CHANNELS 6 Xposition Yposition "
+                    "Zposition Zrotation Yrotation Xrotation\n JOINT Elbow\n {\n  OFFSET 0 1 0\n"
+                    "  CHANNELS 3 Zrotation Yrotation Xrotation\n  End Site\n  {\n   OFFSET 0 1 0"
+                    "\n  }\n }\n}\nMOTION\nFrames: 3\nFrame Time: 0.01\n"
+                    + "0 0 0 0 0 0 0 0 0\n" * 3)
+    with pytest.raises(DatabaseError, match="arm_only.bvh.*left_forearm"):
+        build_database([take], progress=False)
+
+
 def test_mixed_hierarchies_are_refused_naming_the_file(shared_cmu_dir, repo_root):
     other = repo_root / "tests/data/db_blender_xyz.bvh"
     with pytest.raises(DatabaseError, match="db_blender_xyz.bvh.*hierarchy"):
@@ -169,6 +193,8 @@ def test_joint_selection_and_unknown_joint(shared_cmu_dir):
     assert db.joint_names == ["Hips", "LeftForeArm"] and db.q.shape[1] == 8
     with pytest.raises(DatabaseError, match="09_03.bvh.*Tail"):
         build_database([take], joint_names=["Hips", "Tail"], progress=False)
+    with pytest.raises(DatabaseError, match="09_03.bvh.*no joints"):
+        build_database([take], joint_names=[], progress=False)
 
 
 def test_custom_layout_sets_the_channels(shared_cmu_dir):
@@ -315,6 +341,20 @@ def test_not_ours(tmp_path, saved):
     np.savez(tmp_path / "plain.npz", x=np.zeros(3))
     with pytest.raises(DatabaseError, match="plain.npz.*format"):
         load_database(tmp_path / "plain.npz")
+
+
+def test_bad_layout_and_version(tmp_path, saved):
+    def float_version(arrays):
+        arrays["version"] = np.array(1.0)
+    with pytest.raises(DatabaseError, match="v.npz.*'version'"):
+        load_database(_rewrite(saved, tmp_path / "v.npz", float_version))
+
+    def no_layout(arrays):
+        meta = json.loads(str(arrays["meta"]))
+        meta["layout"] = {"sensors": "none"}
+        arrays["meta"] = np.array(json.dumps(meta))
+    with pytest.raises(DatabaseError, match="lay.npz.*'layout'"):
+        load_database(_rewrite(saved, tmp_path / "lay.npz", no_layout))
 
 
 def test_newer_version(tmp_path, saved):

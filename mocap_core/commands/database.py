@@ -63,7 +63,8 @@ def _register_simulate(subparsers):
         "simulate", help="simulate the sensor readings of a BVH take into a sensor CSV",
         description="Simulate the sensor readings of a BVH take (the database's simulation: "
         "same T-pose rule, device model and snapshot resampling) and write them as a sensor "
-        "CSV (time in s, readings in g).",
+        "CSV (time in s, readings in g). Note: build-db takes a TAKE.csv lying beside TAKE.bvh "
+        "for a real recording, so write simulated readings elsewhere.",
     )
     parser.add_argument("take", type=Path, metavar="TAKE.bvh", help="BVH take")
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="SENSORS.csv",
@@ -143,14 +144,13 @@ def run_info(args):
 
 def run_simulate(args):
     """``simulate``: write the simulated sensor readings of one take as a sensor CSV."""
-    from ..database import read_take
+    from ..database import read_take, simulate_take
     from ..sensorfile import write_sensor_csv
-    from ..sensors import simulate_readings
 
     _refuse_overwrite(args.output, args.force)
     layout = _load_layout(args.layout)
     motion, dropped = read_take(args.take)
-    frames = simulate_readings(motion, layout, seed=args.seed, fps=args.fps)
+    frames = simulate_take(args.take, motion, layout, args.seed, args.fps)
     times = motion.resample(args.fps).times
     write_sensor_csv(args.output, times, frames, layout.names, overwrite=True)
     print(f"wrote {args.output}: {len(frames)} frames at {args.fps:g} fps, "

@@ -1,0 +1,146 @@
+"""Headless batch synthesis: bake sensor takes onto an armature and save the .blend.
+
+In Blender (the script's own options come after ``--``)::
+
+    blender -b scene.blend --python-exit-code 1 --python scripts/batch_synthesize.py -- \\
+        --model MODEL.npz --sensors TAKE.csv [--sensors TAKE2.csv ...] --armature NAME \\
+        --output OUT.blend [--action NAME] [--bone-map MAP.json] [--create-armature]
+
+With plain Python and the ``bpy`` module (``--blend IN.blend`` opens the scene; without it the
+default startup scene is used)::
+
+    python scripts/batch_synthesize.py --blend scene.blend --model MODEL.npz \\
+        --sensors TAKE.csv --armature Armature --output OUT.blend
+
+Each ``--sensors`` file becomes one action on its own NLA track of the armature, keyed from
+the scene's start frame at the scene's frame rate (one key per sensor frame). Action names:
+``--action NAME`` for a single take, ``NAME_<file stem>`` for several; default the file stem.
+``--create-armature`` adds the model's own skeleton as an armature (named by ``--armature``,
+default "MocapSkeleton"). Without ``--bone-map`` the map is filled in automatically from the
+bone names. Errors print ``error: <message>`` and exit with status 2 (pass
+``--python-exit-code 1`` to blender so that an unexpected exception also exits non-zero:
+``blender -b`` otherwise exits 0 when a script fails).
+"""
+
+import argparse
+import sys
+import tempfile
+from pathlib import Path
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = "lowcost_mocap"
+
+
+def script_arguments(argv):
+    """The script's own arguments: those after ``--`` (Blender's convention), else all."""
+    return argv[argv.index("--") + 1:] if "--" in argv else argv[1:]
+
+
+def parse_args(arguments):
+    parser = argparse.ArgumentParser(
+        prog="batch_synthesize.py",
+        description="Bake sensor takes onto an armature with a trained model and save a .blend.")
+    parser.add_argument("--model", required=True, type=Path, help="model file (.npz)")
+    parser.add_argument("--sensors", required=True, action="append", type=Path,
+                        help="sensor CSV take (repeatable: one action each)")
+    parser.add_argument("--armature", default=None,
+                        help="armature object to bake onto (with --create-armature: its name)")
+    parser.add_argument("--output", required=True, type=Path, help=".blend file to write")
+    parser.add_argument("--action", default=None, help="action name (prefix for several takes)")
+    parser.add_argument("--bone-map", type=Path, default=None,
+                        help="bone map preset (.json); default: filled in from bone names")
+    parser.add_argument("--create-armature", action="store_true",
+                        help="add the model's own skeleton as a new armature")
+    parser.add_argument("--blend", type=Path, default=None,
+                        help="open this .blend first (for plain Python with the bpy module)")
+    args = parser.parse_args(arguments)
+    if args.armature is None and not args.create_armature:
+        parser.error("--armature NAME is required (or --create-armature)")
+    return args
+
+
+def import_addon():
+    """The add-on package, imported from this repository as ``lowcost_mocap.addon``."""
+    folder = Path(tempfile.mkdtemp(prefix="mocap-batch-"))
+    (folder / PACKAGE).symlink_to(REPO_ROOT, target_is_directory=True)
+    sys.path.insert(0, str(folder))
+    import importlib
+
+    return importlib.import_module(f"{PACKAGE}.addon")
+
+
+def action_names(args):
+    """One action name per ``--sensors`` file."""
+    stems = [path.name.split(".")[0] for path in args.sensors]
+    if args.action is None:
+        return stems
+    if len(stems) == 1:
+        return [args.action]
+    return [f"{args.action}_{stem}" for stem in stems]
+
+
+def target_armature(bpy, args, package, rig):
+    """The armature to bake onto, created from the model's skeleton with --create-armature."""
+    if args.create_armature:
+        return rig.build_armature(package.skeleton, args.armature or "MocapSkeleton",
+                                  bpy.context.scene.collection, package.rest_root_position)
+    obj = bpy.data.objects.get(args.armature)
+    if obj is None or obj.type != 'ARMATURE':
+        names = [o.name for o in bpy.data.objects if o.type == 'ARMATURE']
+        raise rig.BoneMapError(f"no armature named {args.armature!r} in the scene "
+                               f"(armatures: {', '.join(names) or 'none'}; "
+                               "or pass --create-armature)")
+    return obj
+
+
+def run(args):
+    """Bake every take and save; returns the list of ``(action name, frames)`` baked."""
+    import bpy
+
+    from lowcost_mocap.addon import bake, rig
+    from lowcost_mocap.mocap_core.modelfile import load_model
+
+    if args.blend is not None:
+        if not args.blend.is_file():
+            raise FileNotFoundError(f"{args.blend}: no such .blend file")
+        bpy.ops.wm.open_mainfile(filepath=str(args.blend.resolve()))
+    package = load_model(args.model)
+    scene = bpy.context.scene
+    obj = target_armature(bpy, args, package, rig)
+    bones = [bone.name for bone in obj.data.bones]
+    if args.bone_map is not None:
+        bone_map = rig.BoneMap.load(args.bone_map)
+    else:
+        bone_map = rig.BoneMap.auto_fill(package.joint_names, bones)
+    fps = scene.render.fps / scene.render.fps_base
+    baked = []
+    for path, name in zip(args.sensors, action_names(args)):
+        action = bake.bake_sensor_file(obj, package, bone_map, path, name, scene.frame_start, fps)
+        first, last = action.frame_range
+        scene.frame_end = max(scene.frame_end, int(last + 0.999))
+        baked.append((action.name, path, first, last))
+        print(f"baked {path} -> action {action.name!r} on {obj.name!r}, frames "
+              f"{first:.0f}-{last:.0f}", flush=True)
+    output = args.output.resolve()
+    output.parent.mkdir(parents=True, exist_ok=True)
+    bpy.ops.wm.save_as_mainfile(filepath=str(output), check_existing=False)
+    print(f"wrote {output}", flush=True)
+    return baked
+
+
+def main(argv=None):
+    args = parse_args(script_arguments(sys.argv if argv is None else argv))
+    import_addon()
+    from lowcost_mocap.mocap_core.errors import MocapError
+
+    try:
+        run(args)
+    except (MocapError, OSError, ValueError, KeyError) as error:
+        message = error.args[0] if isinstance(error, KeyError) and error.args else error
+        print(f"error: {message}", file=sys.stderr, flush=True)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
