@@ -35,9 +35,16 @@ from pathlib import Path
 
 import numpy as np
 
+from .bvh import read_bvh
+from .cleaning import clean_outliers
 from .data import action_of, take_stem
 from .errors import DatabaseError, MocapError
 from .progress import Progress
+from .quat import angle_between
+from .sensorfile import read_sensor_csv
+from .sensors import SensorLayout, simulate_readings
+from .skeleton import Skeleton, default_joint_set
+from .sync import align_by_strike
 
 FORMAT = "mocap-database"
 VERSION = 1
@@ -291,9 +298,6 @@ def _array_field(path, arrays, key, kinds, shape):
 
 def _database_from(path, arrays, meta):
     """Build and check the :class:`Database` of a decoded file."""
-    from .sensors import SensorLayout
-    from .skeleton import Skeleton
-
     take_names = _meta_field(path, meta, "take_names", "names")
     take_actions = _meta_field(path, meta, "take_actions", "names")
     joint_names = _meta_field(path, meta, "joint_names", "names")
@@ -406,8 +410,6 @@ def has_tpose_frame(motion):
     a few joints at whole-degree angles (-21, 21, -16, 11, -8, 8), every other channel zero; its
     jump is 17-37 degrees against a median change of 0.3-1.1 degrees per frame at 120 fps.
     """
-    from .quat import angle_between
-
     if motion.n_frames < 2:
         return False
     rotations = np.asarray(motion.rotations, dtype=np.float64)
@@ -420,8 +422,6 @@ def has_tpose_frame(motion):
 
 def read_take(path):
     """``read_bvh(path)`` with the synthetic T-pose frame dropped -> (Motion, dropped: bool)."""
-    from .bvh import read_bvh
-
     motion = read_bvh(path)
     if has_tpose_frame(motion):
         return motion.drop_frames(1), True
@@ -454,9 +454,6 @@ def build_database(inputs, fps=60.0, seed=0, layout=None, joint_names=None, prog
     real sensor recordings. Errors in an input file propagate naming the file; takes with a
     different hierarchy than the first raise :class:`DatabaseError` naming the file.
     """
-    from .sensors import SensorLayout
-    from .skeleton import default_joint_set
-
     files = find_takes(inputs)
     layout = SensorLayout.default() if layout is None else layout
     if not fps > 0:
@@ -494,8 +491,6 @@ def _checked_joints(path, skeleton, joint_names):
 
 def _build_take(path, motion, layout, joint_names, fps, take_seed, strike_joint):
     """Arrays (c, q, root_position) and metadata of one take."""
-    from .cleaning import clean_outliers
-
     resampled = motion.resample(fps)
     recording = sensor_csv_beside(path)
     if recording is None:
@@ -524,8 +519,6 @@ def simulate_take(path, motion, layout, seed, fps=60.0):
     """``sensors.simulate_readings`` of the take ``motion`` read from ``path``: ``(n, 3S) float32``
     g at ``fps``, frame k pairing with frame k of ``motion.resample(fps)``. A take that does not
     fit the layout (a sensor's bone missing) raises :class:`DatabaseError` naming ``path``."""
-    from .sensors import simulate_readings
-
     try:
         return simulate_readings(motion, layout, seed=seed, fps=fps)
     except MocapError as error:
@@ -538,9 +531,6 @@ def _recorded_frames(path, csv_path, resampled, layout, strike_joint):
 
     Mocap frames beyond either end of the recording repeat the recording's edge frame.
     """
-    from .sensorfile import read_sensor_csv
-    from .sync import align_by_strike
-
     if strike_joint not in resampled.skeleton.names:
         raise DatabaseError(f"{path}: strike joint {strike_joint!r} not in the skeleton")
     record = read_sensor_csv(csv_path, layout=layout)

@@ -4,12 +4,19 @@ On Linux the ``hidraw`` module of the PyPI ``hidapi`` package is used (its ``hid
 libusb backend and cannot see Bluetooth remotes); elsewhere ``hid``. Every device quirk of the
 binding lives here: ``write`` returns -1 instead of raising, ``read`` raises ``IOError`` once the
 device is gone, and Windows reads are padded to 22 bytes (the protocol layer cuts reports by id).
+
+On Windows (``sys.platform == "win32"``) hidapi's ``write`` pads every report to 22 bytes, which
+most Windows Bluetooth stacks make remotes ignore, so :func:`open_device` puts the device under a
+:class:`~.win_writer.ExactWriteDevice`: writes go out at their exact length through ctypes
+(:mod:`.win_writer`), reads stay hidapi's. Set the environment variable
+``MOCAP_WIN_PADDED_WRITES=1`` to keep hidapi's padded writes. Not yet checked on Windows.
 """
 
 import sys
 from dataclasses import dataclass
 
 from ..errors import DeviceError
+from .win_writer import ExactLengthWriter, ExactWriteDevice, exact_writes_wanted
 
 VENDOR_ID = 0x057E
 PRODUCT_IDS = (0x0306, 0x0330)  # RVL-CNT-01, RVL-CNT-01-TR
@@ -48,7 +55,8 @@ Linux setup for Wii Remotes:
 
 OTHER_PLATFORM_HELP = """\
 Pair each remote over Bluetooth first (press the red SYNC button under the battery cover).
-On Windows, hidapi's padded writes may not reach the remote on every Bluetooth stack; on macOS
+On Windows, output reports are written at their exact length (MOCAP_WIN_PADDED_WRITES=1 uses
+hidapi's padded writes instead; neither is checked on every Bluetooth stack); on macOS
 Bluetooth HID pairing of Wii Remotes is unreliable since macOS 12.
 """
 
@@ -129,8 +137,13 @@ def no_remotes_message(entries, platform=None):
     return "\n".join(lines)
 
 
-def open_device(path, backend=None):
-    """Open the HID device at ``path`` with the platform backend; :class:`DeviceError` on failure."""
+def open_device(path, backend=None, product_id=None, platform=None):
+    """Open the HID device at ``path`` with the platform backend; :class:`DeviceError` on failure.
+
+    On Windows (``platform``, default ``sys.platform``) the device comes wrapped for exact-length
+    writes (see the module docstring); ``product_id`` (default: looked up by path in a fresh
+    enumeration) decides whether ``HidD_SetOutputReport`` may be used (0x0306 only).
+    """
     backend = backend or load_backend()
     device = backend.device()
     try:
@@ -138,7 +151,16 @@ def open_device(path, backend=None):
     except (IOError, OSError) as error:
         raise DeviceError(f"cannot open {path!r}: {error} (permissions? see the Linux setup in "
                           "`python -m mocap_core devices list`)") from error
-    return device
+    if not exact_writes_wanted(platform):
+        return device
+    if product_id is None:
+        product_id = next((entry.get("product_id") for entry in enumerate_hid(backend)
+                           if entry.get("path") == path), None)
+    try:
+        return ExactWriteDevice(device, ExactLengthWriter(path, product_id))
+    except DeviceError:
+        device.close()
+        raise
 
 
 class Disconnected(DeviceError):

@@ -16,8 +16,9 @@ opens the same device interface path a second time and sends each report at its 
   channel) for good, but only for the original remote, product 0x0306: -TR remotes (0x0330) shut
   down on control-channel output reports, so for them the write fails with -1.
 
-``write`` returns the number of bytes sent or -1, like hidapi's ``write``; :func:`wrap_device`
-puts the writer under an open hidapi device (reads stay hidapi's). The Win32 entry points come
+``write`` returns the number of bytes sent or -1, like hidapi's ``write``; a wrapper
+(:class:`ExactWriteDevice`) puts the writer under an open hidapi device (reads stay hidapi's);
+:func:`exact_writes_wanted` says whether to. The Win32 entry points come
 from injectable objects (``kernel32``, ``hid``, ``get_last_error``), loaded from the system DLLs
 on first use and only on Windows, so the logic is tested on Linux against a fake. NOTHING HERE
 HAS RUN ON REAL WINDOWS OR AGAINST A REAL REMOTE: the call sequence follows the Win32
@@ -136,6 +137,7 @@ class ExactLengthWriter:
         the bytes written or -1 (see ``error()``)."""
         data = bytes(report)
         with self._lock:
+            self.last_error = ""
             if self.handle is None:
                 return self._fail("device closed")
             if self.use_set_output_report:
@@ -167,8 +169,9 @@ class ExactLengthWriter:
 
     def _fall_back(self, data):
         if self.product_id not in SET_OUTPUT_REPORT_PRODUCTS:
-            return self._fail("WriteFile refused (ERROR_INVALID_USER_BUFFER) and HidD_SetOutputReport "
-                              f"is not used for product {self.product_id:#06x} (-TR remotes shut down)")
+            product = "unknown" if self.product_id is None else f"{self.product_id:#06x}"
+            return self._fail("WriteFile refused (ERROR_INVALID_USER_BUFFER); HidD_SetOutputReport is "
+                              f"used only for product 0x0306, this is {product} (-TR remotes shut down)")
         self.use_set_output_report = True
         return self._set_output_report(data)
 
@@ -225,16 +228,8 @@ class ExactWriteDevice:
         return getattr(self.device, name)
 
 
-def padded_writes_requested(environ=None):
-    """True when ``MOCAP_WIN_PADDED_WRITES`` is set to anything but "", "0"."""
-    return (os.environ if environ is None else environ).get(PADDED_WRITES_ENV, "") not in ("", "0")
-
-
-def wrap_device(device, path, product_id, platform=None, environ=None, **writer_options):
-    """``device`` itself, except on Windows (``platform`` default ``sys.platform``) without
-    ``MOCAP_WIN_PADDED_WRITES=1`` in ``environ``: then an :class:`ExactWriteDevice` on a new
-    :class:`ExactLengthWriter` (``writer_options`` go to it). :class:`DeviceError` if the write
-    handle cannot be opened (``device`` is left open for the caller to close)."""
-    if (platform or sys.platform) != "win32" or padded_writes_requested(environ):
-        return device
-    return ExactWriteDevice(device, ExactLengthWriter(path, product_id, **writer_options))
+def exact_writes_wanted(platform=None, environ=None):
+    """True on Windows (``platform`` default ``sys.platform``) unless ``MOCAP_WIN_PADDED_WRITES``
+    is set to anything but "" or "0" in ``environ`` (default ``os.environ``)."""
+    padded = (os.environ if environ is None else environ).get(PADDED_WRITES_ENV, "") not in ("", "0")
+    return (platform or sys.platform) == "win32" and not padded

@@ -1,0 +1,109 @@
+"""The Bake operator and the train-in-the-background job, through the registered add-on."""
+
+from types import SimpleNamespace
+
+import bpy
+import numpy as np
+import pytest
+
+from addon_support import remove_addon_temp_dir  # noqa: F401  (session fixture)
+from addon_support import cmu_rig, empty_scene, import_addon, shortest_takes, small_model_files, \
+    temp_dir
+
+addon = import_addon()
+from lowcost_mocap.addon import bake, keying, rig, runtime  # noqa: E402
+from lowcost_mocap.addon.operators import model as model_operators  # noqa: E402
+from lowcost_mocap.addon.training import TrainingJob, method_params  # noqa: E402
+from lowcost_mocap.mocap_core.modelfile import load_model  # noqa: E402
+from lowcost_mocap.mocap_core.sensorfile import read_sensor_csv  # noqa: E402
+
+
+@pytest.fixture
+def registered():
+    empty_scene()
+    addon.register()
+    yield bpy.context.scene.lowcost_mocap
+    addon.unregister()
+
+
+def test_bake_operator_keys_the_synthesized_take_on_the_mapped_bones(registered):
+    model_path, csv_path, _ = small_model_files()
+    obj = cmu_rig("Hero")
+    registered.model.filepath = str(model_path)
+    registered.rig.armature = obj
+    assert bpy.ops.mocap.load_model() == {'FINISHED'}
+    registered.rig.bone_map["LeftLeg"].bone = ""  # the user unmapped one joint
+    registered.bake.sensor_file = str(csv_path)
+    registered.bake.action_name = "Baked"
+    assert bpy.ops.mocap.bake() == {'FINISHED'}
+    action = bpy.data.actions["Baked"]
+    package = load_model(model_path)
+    bone_map = rig.BoneMap({i.name: i.bone for i in registered.rig.bone_map})
+    assert "LeftLeg" not in bone_map.mapping and len(bone_map) == len(package.joint_names) - 1
+    retargeter = bake.retargeter_for(obj, package, bone_map)
+    recording = read_sensor_csv(csv_path, layout=package.layout)
+    expected = retargeter.local_rotations(package.model.synthesizer().run(recording.frames))
+    keyed = {fc.data_path for fc in keying.action_fcurves(action)}
+    assert keyed == {keying.rotation_path(name) for name in retargeter.bone_names}
+    assert keying.rotation_path("mixamorig:LeftLeg") not in keyed
+    for b, name in enumerate(retargeter.bone_names):
+        _, values = keying.read_rotation_keys(action, name)
+        assert np.all(np.abs(np.sum(values * expected[:, b], axis=-1)) > 1 - 1e-5)
+
+
+def test_bake_operator_names_a_missing_sensor_file(registered):
+    registered.model.filepath = str(small_model_files()[0])
+    registered.rig.armature = cmu_rig("Hero")
+    bpy.ops.mocap.load_model()
+    registered.bake.sensor_file = str(temp_dir() / "missing.csv")
+    with pytest.raises(RuntimeError, match="sensor file not found: .*missing.csv"):
+        bpy.ops.mocap.bake()
+
+
+def test_create_armature_operator_maps_every_joint(registered):
+    registered.model.filepath = str(small_model_files()[0])
+    assert bpy.ops.mocap.create_armature() == {'FINISHED'}
+    obj = registered.rig.armature
+    package = load_model(small_model_files()[0])
+    assert [b.name for b in obj.data.bones] == package.skeleton.names
+    assert {i.name: i.bone for i in registered.rig.bone_map} == {
+        j: j for j in package.joint_names}
+
+
+def test_method_params_keep_what_the_method_accepts():
+    candidates = {"n_components": 4, "n_neighbors": 7, "n_clusters": None, "rbf_centers": 50}
+    assert method_params("knn", candidates) == {"n_neighbors": 7}
+    assert method_params("lle", candidates) == {"n_components": 4, "n_neighbors": 7,
+                                                "rbf_centers": 50}
+    assert method_params("mean", candidates) == {}
+
+
+def test_training_runs_in_the_background_and_the_modal_operator_loads_the_result(registered):
+    output = temp_dir() / "trained.npz"
+    registered.model.train_input = str(shortest_takes(1)[0])
+    registered.model.method = 'knn'
+    registered.model.n_neighbors = 3
+    job = model_operators.start_training(bpy.context, str(output))
+    assert runtime.state.training is job and registered.model.training
+    job.join(120)
+    operator = SimpleNamespace(_timer=None, report=lambda *args: None)
+    context = SimpleNamespace(scene=bpy.context.scene, window_manager=SimpleNamespace(
+        windows=[], event_timer_remove=lambda timer: None))
+    event = SimpleNamespace(type='TIMER')
+    assert model_operators.MOCAP_OT_train_model.modal(operator, context, event) == {'FINISHED'}
+    assert job.error is None and runtime.state.training is None
+    assert registered.model.filepath == str(output) and not registered.model.training
+    package = load_model(output)
+    assert package.method == "knn" and package.model.n_neighbors == 3
+    assert [row.name for row in registered.source.sensors] == list(package.layout.names)
+
+
+def test_a_failed_training_is_reported_not_raised(registered):
+    job = TrainingJob(temp_dir() / "no-such-folder", "knn", {}, temp_dir() / "never.npz")
+    runtime.state.training = job
+    job.start()
+    job.join(60)
+    assert model_operators.poll_training(bpy.context)
+    assert registered.model.status.startswith("training failed:")
+    assert "no-such-folder" in registered.model.status
+    assert not (temp_dir() / "never.npz").exists()

@@ -1,0 +1,102 @@
+"""The headless batch script end to end, under plain Python with the bpy module."""
+
+import subprocess
+import sys
+
+import bpy
+import numpy as np
+import pytest
+
+from addon_support import remove_addon_temp_dir  # noqa: F401  (session fixture)
+from addon_support import (REPO_ROOT, cmu_rig, empty_scene, import_addon, small_model_files,
+                           temp_dir)
+
+import_addon()
+from lowcost_mocap.addon import bake, keying, rig  # noqa: E402
+from lowcost_mocap.mocap_core.modelfile import load_model  # noqa: E402
+from lowcost_mocap.mocap_core.sensorfile import read_sensor_csv  # noqa: E402
+
+SCRIPT = REPO_ROOT / "scripts" / "batch_synthesize.py"
+
+
+def run_script(*arguments):
+    return subprocess.run([sys.executable, str(SCRIPT), *map(str, arguments)],
+                          capture_output=True, text=True, timeout=300)
+
+
+def expected_rotations(obj, package, bone_map, csv_path):
+    """What the bake must key: the retargeted synthesizer output of the whole take."""
+    recording = read_sensor_csv(csv_path, layout=package.layout)
+    retargeter = bake.retargeter_for(obj, package, bone_map)
+    poses = package.model.synthesizer().run(recording.frames)
+    return retargeter, retargeter.local_rotations(poses), len(recording.frames)
+
+
+def test_create_armature_bakes_each_take_and_saves(tmp_path):
+    model_path, csv_path, _ = small_model_files()
+    output = tmp_path / "out.blend"
+    result = run_script("--model", model_path, "--sensors", csv_path, "--sensors", csv_path,
+                        "--create-armature", "--action", "Walk", "--output", output)
+    assert result.returncode == 0, result.stderr
+    assert output.is_file()
+    bpy.ops.wm.open_mainfile(filepath=str(output))
+    obj = bpy.data.objects["MocapSkeleton"]
+    tracks = [t.name for t in obj.animation_data.nla_tracks]
+    assert tracks == ["Walk_take", "Walk_take.001"]
+    package = load_model(model_path)
+    bone_map = rig.BoneMap({j: j for j in package.joint_names})
+    retargeter, expected, n = expected_rotations(obj, package, bone_map, csv_path)
+    action = bpy.data.actions["Walk_take"]
+    fps = bpy.context.scene.render.fps / bpy.context.scene.render.fps_base
+    for b, name in enumerate(retargeter.bone_names):
+        frames, values = keying.read_rotation_keys(action, name)
+        assert np.allclose(frames, bpy.context.scene.frame_start + np.arange(n) / 60.0 * fps,
+                           atol=1e-3)
+        assert np.all(np.abs(np.sum(values * expected[:, b], axis=-1)) > 1 - 1e-5)
+
+
+def test_bake_onto_a_rig_in_a_blend_with_a_bone_map(tmp_path):
+    model_path, csv_path, _ = small_model_files()
+    empty_scene()
+    cmu_rig("Hero")
+    scene_path = tmp_path / "scene.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(scene_path))
+    package = load_model(model_path)
+    bone_map = rig.BoneMap({"LeftArm": "mixamorig:LeftArm", "LeftForeArm": "mixamorig:LeftForeArm"})
+    map_path = tmp_path / "map.json"
+    bone_map.save(map_path)
+    output = tmp_path / "hero.blend"
+    result = run_script("--blend", scene_path, "--model", model_path, "--sensors", csv_path,
+                        "--armature", "Hero", "--bone-map", map_path, "--output", output)
+    assert result.returncode == 0, result.stderr
+    bpy.ops.wm.open_mainfile(filepath=str(output))
+    obj = bpy.data.objects["Hero"]
+    action = bpy.data.actions["take"]
+    assert {fc.data_path for fc in keying.action_fcurves(action)} == {
+        keying.rotation_path("mixamorig:LeftArm"), keying.rotation_path("mixamorig:LeftForeArm")}
+    retargeter, expected, n = expected_rotations(obj, package, bone_map, csv_path)
+    for b, name in enumerate(retargeter.bone_names):
+        _, values = keying.read_rotation_keys(action, name)
+        assert np.all(np.abs(np.sum(values * expected[:, b], axis=-1)) > 1 - 1e-5)
+
+
+@pytest.mark.parametrize("arguments, message", [
+    (["--armature", "Nobody"], "no armature named 'Nobody'"),
+    (["--create-armature", "--bone-map", "missing.json"], "cannot read bone map"),
+])
+def test_errors_exit_non_zero_with_a_clear_message(arguments, message):
+    model_path, csv_path, _ = small_model_files()
+    result = run_script("--model", model_path, "--sensors", csv_path,
+                        "--output", temp_dir() / "never.blend", *arguments)
+    assert result.returncode == 2
+    assert result.stderr.startswith("error: ") and message in result.stderr
+    assert not (temp_dir() / "never.blend").exists()
+
+
+def test_a_damaged_model_file_is_reported():
+    _, csv_path, _ = small_model_files()
+    damaged = temp_dir() / "damaged.npz"
+    damaged.write_bytes(b"not a zip")
+    result = run_script("--model", damaged, "--sensors", csv_path, "--create-armature",
+                        "--output", temp_dir() / "never.blend")
+    assert result.returncode == 2 and "damaged.npz" in result.stderr
