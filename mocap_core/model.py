@@ -16,8 +16,9 @@ Training (``ManifoldModel.fit``, scikit-learn and scipy imported here only):
    Fitting runs with BLAS and OpenMP limited to one thread (see
    :func:`~mocap_core.rbf.single_threaded_fit`).
 4. A ``GaussianMixture`` (full covariances) over the standardized embedding; ``n_clusters=None``
-   picks the count in ``2 .. max_clusters`` with the lowest BIC (at most one cluster per 20
-   frames). Its labels split the frames into clusters; empty clusters are dropped.
+   picks the count in ``2 .. max_clusters`` with the lowest BIC (at most one cluster per
+   ``MIN_FRAMES_PER_CLUSTER`` = 20 frames). Its labels split the frames into clusters; empty
+   clusters are dropped.
 5. Per cluster: a :class:`~mocap_core.rbf.GaussianRBF` from standardized sensor frame to pose,
    and the cluster's sensor-space Gaussian (mean, covariance ``'full'`` or ``'diag'`` plus
    ``covariance_regularization`` times the identity) used for gating.
@@ -35,6 +36,9 @@ from .synthesis import ManifoldSynthesizer, align_pose, mean_pose, normalize_pos
 
 #: Standard deviations below this (in g) count as a constant channel and are not scaled.
 MIN_CHANNEL_STD_G = 1e-6
+
+#: With ``n_clusters=None``, at most one cluster per this many training frames.
+MIN_FRAMES_PER_CLUSTER = 20
 
 #: Frames per chunk in batch prediction (bounds the memory of the kernel matrices).
 PREDICT_CHUNK = 4096
@@ -178,15 +182,8 @@ class ManifoldModel:
         from sklearn.mixture import GaussianMixture
 
         z = (embedded - embedded.mean(axis=0)) / np.maximum(embedded.std(axis=0), 1e-12)
-        n = len(z)
-        if self.n_clusters is not None:
-            counts = [max(1, min(int(self.n_clusters), n))]
-        else:
-            counts = range(min(2, n), max(min(self.max_clusters, n // 20), 2) + 1)
         best, best_bic = None, np.inf
-        for k in counts:
-            if k > n:
-                break
+        for k in self._cluster_counts(len(z)):
             gmm = GaussianMixture(n_components=k, covariance_type="full",
                                   random_state=self.random_state).fit(z)
             bic = gmm.bic(z)
@@ -194,6 +191,14 @@ class ManifoldModel:
                 best, best_bic = gmm, bic
         _, labels = np.unique(best.predict(z), return_inverse=True)
         return labels.reshape(-1)
+
+    def _cluster_counts(self, n):
+        """Cluster counts to try for ``n`` frames: the given one, else ``2 .. max_clusters``
+        limited to one cluster per ``MIN_FRAMES_PER_CLUSTER`` frames (and to ``n``)."""
+        if self.n_clusters is not None:
+            return [max(1, min(int(self.n_clusters), n))]
+        upper = max(2, min(int(self.max_clusters), n // MIN_FRAMES_PER_CLUSTER))
+        return list(range(2, min(upper, n) + 1)) or [1]
 
     def _fit_gates(self, x, labels):
         """Per-cluster sensor-space Gaussians (means, precision Cholesky factors, log norms)."""
@@ -307,20 +312,18 @@ class ManifoldModel:
         return model
 
     def _check_shapes(self, offsets, centers, sigmas, weights, y_mean):
+        """ValueError naming the first array whose shape does not fit the others."""
         k, c, p = self.n_clusters_, self.n_channels_, self.n_outputs_
-        expected = {"c_scale": (self.c_scale_.shape, (c,)),
-                    "gate_means": (self.gate_means_.shape, (k, c)),
-                    "gate_precision_chol": (self.gate_precision_chol_.shape, (k, c, c)),
-                    "gate_log_norm": (self.gate_log_norm_.shape, (k,)),
-                    "rbf_offsets": (offsets.shape, (k + 1,)),
-                    "rbf_centers": (np.shape(centers), (int(offsets[-1]) if len(offsets) else -1, c)),
-                    "rbf_sigmas": (np.shape(sigmas), (np.shape(centers)[0],)),
-                    "rbf_weights": (np.shape(weights), (np.shape(centers)[0], p)),
-                    "rbf_y_mean": (np.shape(y_mean), (k, p))}
-        for name, (shape, wanted) in expected.items():
-            if tuple(shape) != tuple(wanted):
-                raise ValueError(f"array {name} has shape {tuple(shape)}, expected {wanted}")
-        if np.any(np.diff(offsets) < 1) or offsets[0] != 0:
-            raise ValueError("array rbf_offsets must start at 0 and increase")
-        if k < 1 or p % 4:
+        if k < 1 or p < 4 or p % 4:
             raise ValueError(f"{k} clusters and pose width {p}: not a fitted model")
+        if offsets.shape != (k + 1,) or offsets[0] != 0 or np.any(np.diff(offsets) < 1):
+            raise ValueError(f"array rbf_offsets {offsets.tolist()} does not split {k} clusters")
+        m = int(offsets[-1])
+        expected = {"c_scale": (self.c_scale_, (c,)), "gate_means": (self.gate_means_, (k, c)),
+                    "gate_precision_chol": (self.gate_precision_chol_, (k, c, c)),
+                    "gate_log_norm": (self.gate_log_norm_, (k,)), "rbf_centers": (centers, (m, c)),
+                    "rbf_sigmas": (sigmas, (m,)), "rbf_weights": (weights, (m, p)),
+                    "rbf_y_mean": (y_mean, (k, p))}
+        for name, (array, shape) in expected.items():
+            if np.shape(array) != shape:
+                raise ValueError(f"array {name} has shape {np.shape(array)}, expected {shape}")

@@ -144,6 +144,8 @@ def load_model(path, layout=None):
     params = _meta_value(path, meta, "params", dict)
     joint_names = _names(path, meta, "joint_names")
     fps = _meta_value(path, meta, "fps", (int, float))
+    if not 0 < fps < float("inf"):
+        raise ModelFileError(f"{path}: field 'meta.fps' must be a positive number, got {fps}")
     training = _meta_value(path, meta, "training", dict)
     package_layout = _layout(path, meta)
     skeleton = _skeleton(path, arrays, _names(path, meta, "skeleton_names"))

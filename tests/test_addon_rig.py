@@ -148,3 +148,29 @@ def test_retargeter_refuses_a_map_that_fits_nothing():
     with pytest.raises(rig.BoneMapError, match="maps no joint"):
         rig.Retargeter(small_skeleton(), JOINTS, rig.BoneMap({"Hips": "nope"}),
                        rig.RigRest.from_object(target))
+
+
+def test_world_orientations_equal_the_core_forward_kinematics():
+    empty_scene()
+    from addon_support import small_model_files
+    from lowcost_mocap.mocap_core.modelfile import load_model
+
+    package = load_model(small_model_files()[0])
+    skeleton, joints = package.skeleton, package.joint_names
+    obj = rig.build_armature(skeleton, "Model", bpy_scene_collection())
+    mapped = ["LeftHand", "Head", "RightToeBase", "LHipJoint"]  # LHipJoint: not predicted
+    retargeter = rig.Retargeter(skeleton, joints, rig.BoneMap({j: j for j in mapped}),
+                                rig.RigRest.from_object(obj))
+    q = random_unit_quaternions(np.random.default_rng(2), (5, len(joints))).reshape(5, -1)
+    rotations = quat.identity((5, skeleton.n_joints))
+    rotations[:, skeleton.subset_indices(joints)] = q.reshape(5, -1, 4)
+    _, world = skeleton.forward_kinematics(np.zeros((5, 3)), rotations)
+    order = [mapped.index(name) for name in retargeter.bone_names]
+    expected = world[:, skeleton.subset_indices(mapped)][:, order]
+    assert np.allclose(retargeter.world_orientations(q), expected, atol=1e-12)
+
+
+def bpy_scene_collection():
+    import bpy
+
+    return bpy.context.scene.collection

@@ -24,9 +24,10 @@ def database_file(shared_cmu_dir, tmp_path_factory):
 def trained(database_file):
     """Model files of every method trained by the command line, with their printed output."""
     models = {}
-    for method, extra in (("lle", ["--clusters", "2", "--rbf-centers", "50", "--neighbors", "10"]),
-                          ("pca", ["--components", "4", "--clusters", "3"]), ("knn", ["--neighbors", "3"]),
-                          ("mean", [])):
+    options = {"lle": ["--clusters", "2", "--rbf-centers", "50", "--neighbors", "10"],
+               "pca": ["--components", "4", "--clusters", "3"], "knn": ["--neighbors", "3"],
+               "mean": []}
+    for method, extra in options.items():
         path = database_file.parent / f"{method}.npz"
         assert cli.main(["train", str(database_file), "-o", str(path), "--method", method,
                          *extra]) == 0

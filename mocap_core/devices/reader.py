@@ -69,7 +69,7 @@ class RemoteLink:
     def open(self, info):
         """Open the device at ``info.path`` and start the handshake and the thread."""
         self.info = info
-        device = self.reader.open_device(info.path)
+        device = self.reader.open_device(info.path, info.product_id)
         self.transport = HIDTransport(device, self.reader.clock, self.reader.capture_for(self))
         self.connected = True
         self.thread = threading.Thread(target=self._run, name=f"wiimote-{self.slot + 1}",
@@ -153,11 +153,11 @@ class WiimoteReader:
             self._backend = hid_transport.load_backend()
         return self._backend
 
-    def open_device(self, path):
-        """Open ``path`` with the injected factory or the backend."""
+    def open_device(self, path, product_id=None):
+        """Open ``path`` (a remote of ``product_id``) with the injected factory or the backend."""
         if self._open_device is not None:
             return self._open_device(path)
-        return hid_transport.open_device(path, self.backend)
+        return hid_transport.open_device(path, self.backend, product_id)
 
     def capture_for(self, link):
         """A new capture writer for ``link``'s connection, or None without ``capture_dir``."""

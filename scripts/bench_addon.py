@@ -1,0 +1,163 @@
+"""Benchmark of the add-on's hot paths, printing figures (targets: live tick <= 2 ms median,
+baking 10,000 frames onto 22 bones <= 2 s).
+
+    python scripts/bench_addon.py [--model MODEL.npz | --method lle --takes 6] [--ticks 600]
+
+Without ``--model`` a model of ``--method`` is trained on the ``--takes`` shortest embedded CMU
+takes (the training time is printed, not counted). The rig is the model's own skeleton as an
+armature, every predicted joint mapped. Live tick: ``LiveSession.tick()`` against a
+ReplaySource whose clock advances one 60 Hz frame per tick (newest frame, synthesize,
+retarget, ``foreach_set``). Bake: ``bake.bake_frames`` of 10,000 sensor frames (the take's
+frames repeated), split into synthesis and retarget + keying.
+"""
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = "lowcost_mocap"
+
+
+def import_package():
+    """Import this repository as ``lowcost_mocap`` (as the extension install does)."""
+    folder = Path(tempfile.mkdtemp(prefix="mocap-bench-"))
+    (folder / PACKAGE).symlink_to(REPO_ROOT, target_is_directory=True)
+    sys.path.insert(0, str(folder))
+    import importlib
+
+    importlib.import_module(f"{PACKAGE}.addon")
+    return folder
+
+
+def parse_args(argv):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--model", type=Path, default=None, help="model file to benchmark")
+    parser.add_argument("--method", default="lle", help="method to train without --model")
+    parser.add_argument("--takes", type=int, default=6, help="embedded takes to train on")
+    parser.add_argument("--ticks", type=int, default=600, help="live ticks to time")
+    parser.add_argument("--bake-frames", type=int, default=10_000, help="frames to bake")
+    return parser.parse_args(argv)
+
+
+def trained_package(args, folder):
+    """The model package to benchmark, and the sensor CSV of a take it was not trained on."""
+    from lowcost_mocap.mocap_core.data import cmu_index
+    from lowcost_mocap.mocap_core.database import build_database, read_take
+    from lowcost_mocap.mocap_core.modelfile import ModelPackage, create_model, load_model, \
+        save_model
+    from lowcost_mocap.mocap_core.sensorfile import write_sensor_csv
+    from lowcost_mocap.mocap_core.sensors import simulate_readings
+
+    takes = [info.path for info in sorted(cmu_index(), key=lambda info: info.frames)]
+    model_path = args.model
+    if model_path is None:
+        started = time.perf_counter()
+        database = build_database(takes[:args.takes], progress=False)
+        model = create_model(args.method).fit(database.c, database.q, database.take)
+        model_path = folder / "bench-model.npz"
+        save_model(model_path, ModelPackage(
+            model=model, skeleton=database.skeleton, joint_names=list(database.joint_names),
+            layout=database.layout, fps=database.fps,
+            rest_root_position=database.root_position[0]))
+        print(f"trained {args.method} on {args.takes} takes ({database.n_frames} frames) in "
+              f"{time.perf_counter() - started:.1f} s")
+    package = load_model(model_path)
+    motion, _ = read_take(takes[args.takes + 2])
+    frames = simulate_readings(motion, package.layout, seed=7, fps=60.0)
+    replay = np.resize(frames, (args.ticks + 1, frames.shape[1]))
+    csv_path = folder / "bench-take.csv"
+    write_sensor_csv(csv_path, np.arange(len(replay)) / 60.0, replay, package.layout.names)
+    return package, csv_path, frames
+
+
+class StepClock:
+    """A clock (s) that the benchmark advances by hand."""
+
+    def __init__(self):
+        self.now = 0.0
+
+    def __call__(self):
+        return self.now
+
+
+def bench_live(package, csv_path, obj, bone_map, ticks):
+    """Median and 95th percentile of ``LiveSession.tick()`` in ms, one new frame per tick
+    (the replay at ``csv_path`` holds at least ``ticks`` frames)."""
+    from lowcost_mocap.addon.bake import retargeter_for
+    from lowcost_mocap.addon.live import LiveSession
+    from lowcost_mocap.addon.rig import PoseWriter
+    from lowcost_mocap.mocap_core.devices.sources import ReplaySource
+
+    clock = StepClock()
+    source = ReplaySource(str(csv_path), layout=package.layout, realtime=True, clock=clock)
+    retargeter = retargeter_for(obj, package, bone_map)
+    session = LiveSession(source, package.model.synthesizer(), retargeter,
+                          PoseWriter(obj, retargeter.bone_names))
+    session.start()
+    durations = []
+    for tick in range(ticks):
+        started = time.perf_counter()
+        shown = session.tick()
+        durations.append(time.perf_counter() - started)
+        assert shown, "the replay gave no new frame"
+        clock.now = (tick + 1) / 60.0 + 1e-6  # the next frame's time (CSV times to 1 us)
+    session.stop()
+    durations_ms = np.array(durations) * 1000.0
+    return statistics.median(durations_ms), float(np.percentile(durations_ms, 95)), \
+        len(retargeter.bone_names)
+
+
+def bench_bake(package, frames, obj, bone_map, n_frames):
+    """Seconds to bake ``n_frames`` sensor frames: (total, synthesis, retarget + keys)."""
+    from lowcost_mocap.addon import bake, keying
+    from lowcost_mocap.mocap_core import quat
+
+    repeated = np.resize(frames, (n_frames, frames.shape[1])).astype(np.float32)
+    times = np.arange(n_frames) / 60.0
+    retargeter = bake.retargeter_for(obj, package, bone_map)
+    started = time.perf_counter()
+    action = bake.bake_frames(obj, package, retargeter, times, repeated, "BenchTake", 1, 60.0)
+    total = time.perf_counter() - started
+    started = time.perf_counter()
+    poses = bake.synthesize(package, repeated)
+    synthesis = time.perf_counter() - started
+    started = time.perf_counter()
+    rotations = quat.make_continuous(retargeter.local_rotations(poses))
+    keying.bake_rotations(obj, "BenchTake2", retargeter.bone_names, 1 + times * 60.0, rotations)
+    keys = time.perf_counter() - started
+    return total, synthesis, keys, len(keying.action_fcurves(action)) // 4
+
+
+def main(argv=None):
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    folder = import_package()
+    import shutil
+
+    import bpy
+
+    from lowcost_mocap.addon import rig
+
+    package, csv_path, frames = trained_package(args, folder)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    obj = rig.build_armature(package.skeleton, "BenchRig", bpy.context.scene.collection)
+    bone_map = rig.BoneMap({j: j for j in package.joint_names})
+    print(f"bpy {bpy.app.version_string}, model {package.method}, "
+          f"{len(package.joint_names)} joints, {len(package.layout.names)} sensors")
+    median, p95, n_bones = bench_live(package, csv_path, obj, bone_map, args.ticks)
+    print(f"live tick ({n_bones} bones, {args.ticks} ticks): median {median:.3f} ms, "
+          f"95th percentile {p95:.3f} ms (target <= 2 ms median)")
+    total, synthesis, keys, keyed = bench_bake(package, frames, obj, bone_map, args.bake_frames)
+    print(f"bake {args.bake_frames} frames onto {keyed} bones: {total:.2f} s "
+          f"(synthesis {synthesis:.2f} s, retarget + keys {keys:.2f} s; target <= 2 s)")
+    shutil.rmtree(folder, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
