@@ -38,7 +38,8 @@ class LiveStats:
 class TakeRecorder:
     """One take: the sensor CSV written as frames arrive, the bone rotations kept for the action.
 
-    CSV times start at 0 s at the first recorded frame. ``csv_path``: the take's sensor CSV (must not exist); ``sensor_names``: the layout's S names;
+    CSV times start at 0 s at the first recorded frame. ``csv_path``: the take's sensor CSV
+    (must not exist); ``sensor_names``: the layout's S names;
     ``bone_names``: the M bones keyed. The CSV is flushed at least once a second, so a crash loses
     at most a second of the take.
     """

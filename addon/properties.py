@@ -12,8 +12,8 @@ from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProp
 from ..mocap_core.modelfile import METHODS
 
 
-def _method_items(self, context):
-    return [(name, name, f"Train a '{name}' model") for name in METHODS]
+#: The methods a model can be trained with (static: Blender must keep the item strings alive).
+METHOD_ITEMS = [(name, name, f"Train a '{name}' model") for name in METHODS]
 
 
 class MocapModelSettings(bpy.types.PropertyGroup):
@@ -24,7 +24,7 @@ class MocapModelSettings(bpy.types.PropertyGroup):
     train_input: StringProperty(
         name="Training Data", subtype='FILE_PATH',
         description="A database file (.npz) or a folder of BVH takes to train from")
-    method: EnumProperty(name="Method", items=_method_items, description="Model to train")
+    method: EnumProperty(name="Method", items=METHOD_ITEMS, description="Model to train")
     n_components: IntProperty(name="Components", default=3, min=1, max=64,
                               description="Embedding dimension (lle, pca)")
     n_neighbors: IntProperty(name="Neighbours", default=12, min=1, max=500,

@@ -242,9 +242,17 @@ class Retargeter:
         self._constants(rig)
 
     def _constants(self, rig):
-        """Per mapped bone: the terms of ``L = rel^-1 * (P_anchor * G)^-1 * M * W * N``."""
-        to_armature = quat.multiply(quat.conjugate(rig.object_rotation), Y_UP_TO_Z_UP)
-        self._left = to_armature
+        """The constant factors of each mapped bone's local rotation ``L``.
+
+        With ``C`` the Y-up to Z-up turn, ``O`` the object's world rotation, ``B`` the bone's
+        rest orientation (armature space) and ``W`` the joint's source world orientation, the
+        posed armature-space orientation is ``P = (O^-1 C) W (C^-1 O B)`` (``_left``, ``_right``);
+        the parent's is ``P_anchor G`` with ``P_anchor`` the nearest mapped ancestor's ``P``
+        (identity if none) and ``G`` the product of ``rel * basis`` of the unmapped bones in
+        between (``_anchors``, ``_chains``); then ``L = rel^-1 (P_anchor G)^-1 P`` with ``rel``
+        the bone's rest relative to its parent's (``_rel_inverse``).
+        """
+        self._left = quat.multiply(quat.conjugate(rig.object_rotation), Y_UP_TO_Z_UP)
         self._right = quat.multiply(quat.multiply(quat.conjugate(Y_UP_TO_Z_UP),
                                                   rig.object_rotation), rig.rest[self.bone_indices])
         parent_rest = np.array([rig.rest[p] if p >= 0 else quat.identity()
@@ -316,8 +324,8 @@ class Retargeter:
         posed = quat.multiply(quat.multiply(self._left, self.world_orientations(q)), self._right)
         anchors = np.concatenate([posed, quat.identity((posed.shape[0], 1))], axis=1)
         parent_posed = quat.multiply(anchors[:, self._anchors], self._chains)
-        local = quat.multiply(self._rel_inverse, quat.multiply(quat.conjugate(parent_posed), posed))
-        return local
+        return quat.multiply(self._rel_inverse,
+                             quat.multiply(quat.conjugate(parent_posed), posed))
 
 
 class PoseWriter:

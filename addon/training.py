@@ -9,8 +9,9 @@ import inspect
 import threading
 from pathlib import Path
 
+from ..mocap_core.commands.evaluation import fit_package
 from ..mocap_core.database import build_database, load_database
-from ..mocap_core.modelfile import METHODS, ModelPackage, create_model, save_model
+from ..mocap_core.modelfile import METHODS, save_model
 
 
 def method_params(method, candidates):
@@ -60,16 +61,8 @@ class TrainingJob:
         try:
             database = self._database()
             self.stage = self.STAGES[1]
-            model = create_model(self.method, **self.params).fit(database.c, database.q,
-                                                                   database.take)
-            package = ModelPackage(model=model, skeleton=database.skeleton,
-                                   joint_names=list(database.joint_names),
-                                   layout=database.layout, fps=database.fps,
-                                   rest_root_position=database.root_position[0],
-                                   metadata={"input": str(self.input_path),
-                                             "seed": database.seed,
-                                             "takes": database.n_takes,
-                                             "frames": database.n_frames})
+            package = fit_package(self.method, database, source=str(self.input_path),
+                                  **self.params)
             self.stage = self.STAGES[2]
             save_model(self.output_path, package)
             self.package = package

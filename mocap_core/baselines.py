@@ -8,14 +8,14 @@ Both follow the model interface of :mod:`mocap_core.model` (``fit``, ``predict``
 import numpy as np
 
 from .model import check_frames, check_training_data, standardization
-from .rbf import squared_distances
-from .synthesis import FrameSynthesizer, align_pose, mean_pose, normalize_pose
+from .neighbours import NeighbourIndex, blend_poses
+from .synthesis import FrameSynthesizer, mean_pose, normalize_pose
 
-#: Squared standardized distance at or below which a training frame counts as an exact match.
-EXACT_MATCH_D2 = 1e-12
+#: Standardized distance at or below which a training frame counts as an exact match.
+EXACT_MATCH_DISTANCE = 1e-6
 
-#: Bound on the distance-matrix entries held at once in nearest-neighbour prediction.
-DISTANCE_BLOCK = 1 << 22
+#: Query frames per block in nearest-neighbour prediction (bounds the gathered poses).
+PREDICT_BLOCK = 4096
 
 
 class MeanPoseModel:
@@ -69,12 +69,15 @@ class NearestNeighbourModel:
     """k nearest training frames in standardized sensor space, blended (``method`` ``'knn'``).
 
     ``n_neighbors`` k; ``weights`` ``'distance'`` (inverse Euclidean distance; an exact match
-    takes all the weight) or ``'uniform'``. Prediction is numpy brute force, in blocks of at most
-    ``DISTANCE_BLOCK`` distances: each neighbour's quaternions are flipped into the nearest
-    neighbour's hemisphere per joint, blended with the normalized weights, renormalized per joint.
+    takes all the weight) or ``'uniform'``. Prediction is numpy brute force
+    (:class:`~mocap_core.neighbours.NeighbourIndex` without its kd-tree: exact float64 ranking,
+    the same for one frame as for many): each neighbour's quaternions are flipped into the
+    nearest neighbour's hemisphere per joint, blended with the normalized weights, renormalized
+    per joint (:func:`~mocap_core.neighbours.blend_poses`).
 
     Learned: ``c_mean_``, ``c_scale_`` (C,) g; ``x_train_ (n, C)`` standardized training frames;
-    ``q_train_ (n, 4K)`` unit training poses; ``n_channels_``; ``n_outputs_``.
+    ``q_train_ (n, 4K)`` unit training poses; ``index_`` their neighbour index; ``n_channels_``;
+    ``n_outputs_``.
     """
 
     method = "knn"
@@ -99,38 +102,28 @@ class NearestNeighbourModel:
         self.c_mean_, self.c_scale_ = standardization(c)
         self.x_train_ = (c - self.c_mean_) / self.c_scale_
         self.q_train_ = normalize_pose(q)
+        self.index_ = NeighbourIndex(self.x_train_, use_kdtree=False)
         return self
 
     def predict(self, c):
         """Blended poses ``(n, 4K) float64`` of the nearest training frames to ``c (n, C) g``."""
         x = (check_frames(c, self.n_channels_) - self.c_mean_) / self.c_scale_
         out = np.empty((len(x), self.n_outputs_))
-        block = max(1, DISTANCE_BLOCK // len(self.x_train_))
-        for start in range(0, len(x), block):
-            out[start:start + block] = self._predict_block(x[start:start + block])
+        for start in range(0, len(x), PREDICT_BLOCK):
+            rows, distances = self.index_.query_many(x[start:start + PREDICT_BLOCK],
+                                                     self.n_neighbors)
+            out[start:start + PREDICT_BLOCK] = blend_poses(self.q_train_[rows],
+                                                           self._neighbour_weights(distances))
         return out
 
-    def _predict_block(self, x):
-        d2 = squared_distances(x, self.x_train_)
-        k = min(int(self.n_neighbors), len(self.x_train_))
-        nearest = np.argpartition(d2, k - 1, axis=1)[:, :k]
-        nearest_d2 = np.take_along_axis(d2, nearest, axis=1)
-        order = np.argsort(nearest_d2, axis=1, kind="stable")
-        nearest = np.take_along_axis(nearest, order, axis=1)
-        nearest_d2 = np.take_along_axis(nearest_d2, order, axis=1)
-        weights = self._neighbour_weights(nearest_d2)
-        poses = self.q_train_[nearest]
-        poses = align_pose(poses, poses[:, :1])
-        return normalize_pose(np.einsum("nk,nkp->np", weights, poses))
-
-    def _neighbour_weights(self, d2):
-        """Normalized blend weights ``(n, k)`` from squared distances ``(n, k)``."""
+    def _neighbour_weights(self, distances):
+        """Normalized blend weights ``(n, k)`` from Euclidean distances ``(n, k)``."""
         if self.weights == "uniform":
-            weights = np.ones_like(d2)
+            weights = np.ones_like(distances)
         else:
-            exact = d2 <= EXACT_MATCH_D2
+            exact = distances <= EXACT_MATCH_DISTANCE
             weights = np.where(exact.any(axis=1, keepdims=True), exact.astype(np.float64),
-                               1.0 / np.sqrt(np.maximum(d2, EXACT_MATCH_D2)))
+                               1.0 / np.maximum(distances, EXACT_MATCH_DISTANCE))
         return weights / weights.sum(axis=1, keepdims=True)
 
     def synthesizer(self, smoothing=0.0):
@@ -157,4 +150,5 @@ class NearestNeighbourModel:
                 or model.q_train_.shape != (n, model.n_outputs_) or model.n_outputs_ % 4):
             raise ValueError(f"inconsistent arrays: c_mean {model.c_mean_.shape}, x_train "
                              f"{model.x_train_.shape}, q_train {model.q_train_.shape}")
+        model.index_ = NeighbourIndex(model.x_train_, use_kdtree=False)
         return model

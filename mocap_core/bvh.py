@@ -17,11 +17,11 @@ motion has none) and writes lengths back in the motion's source unit.
 
 Length unit (``unit`` = metres per BVH length unit). ``unit=None`` guesses it:
 
-1. the CMU hierarchy (root ``Hips`` with children ``LHipJoint`` and ``RHipJoint``): the CMU unit
-   0.056444 m (1/0.45 inch);
-2. otherwise from the rest-pose size ``h``, the largest extent over X, Y, Z of the joints and end
-   sites, in file units: ``h < 7`` metres; ``7 <= h < 45`` the CMU unit; ``45 <= h < 100``
-   inches (0.0254); ``100 <= h < 500`` centimetres (0.01); ``h >= 500`` millimetres (0.001).
+from the rest-pose size ``h``, the largest extent over X, Y, Z of the joints and end sites, in
+file units: ``h < 7`` metres; ``7 <= h < 45`` the CMU unit 0.056444 m (1/0.45 inch: every CMU
+take, about 30 units tall); ``45 <= h < 100`` inches (0.0254); ``100 <= h < 500`` centimetres
+(0.01); ``h >= 500`` millimetres (0.001). The size decides even for the CMU hierarchy, so a CMU
+skeleton written in metres reads back in metres.
 """
 
 import gzip
@@ -291,8 +291,6 @@ def _raise_bad_number(source, rows):
 
 def _guess_unit(skeleton):
     """Metres per file unit for ``skeleton`` (offsets in file units), by the module-doc rule."""
-    if skeleton.is_cmu():
-        return CMU_UNIT
     points = skeleton.rest_points()
     size = float(np.max(points.max(axis=0) - points.min(axis=0)))
     return next(unit for bound, unit in UNIT_BY_SIZE if size < bound)

@@ -21,9 +21,17 @@ the model's ``joint_names``. The metrics (numpy only):
   identity and the root at a fixed position, so root translation does not enter. The same is
   computed for the ground truth, the reference for how smooth real motion is.
 
-:func:`compare_packages` (and :func:`evaluate_takes` for one model) synthesize every test take
-with every model from the same simulated readings, over several simulation seeds, and return the
-JSON-ready report described there.
+:func:`evaluate_packages` (:func:`compare_packages`, and :func:`evaluate_takes` for one model)
+synthesize every held-out take with every model from the same readings, over several simulation
+seeds, and build the JSON-ready report described in :func:`evaluate_takes`. A BVH take is
+simulated per seed (:func:`simulation_seeds`: 1001, 1002, ..., never a seed that simulated the
+training database) through the model's layout perturbed with that seed (mounts moved
+:data:`PERTURB_OFFSET_M`, turned :data:`PERTURB_ANGLE_DEG`), so a model never sees its own noise
+or its own mounts; a database take brings its own readings.
+
+The embedded data has a fixed split by whole takes (``data/splits.json``, :func:`load_split`):
+test takes for the reported numbers, validation takes for choosing hyper-parameters, the rest for
+training.
 """
 
 import json

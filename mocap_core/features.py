@@ -7,6 +7,8 @@ is unobservable. Per sensor and frame the features are
 - ``tilt = g_lp / |g_lp|`` (3 numbers): the direction of the causally low-passed reading
   ``g_lp`` (2nd-order Butterworth, ``cutoff_hz`` ~3 Hz), i.e. gravity in the sensor frame;
 - ``dynamic = (c - g_lp) * dynamic_scale`` (3 numbers, g): what the low-pass removed;
+- optionally ``raw = (c - channel_mean) / channel_scale * raw_scale`` (3 numbers): the reading
+  itself, standardized with the database's per-channel statistics (``raw_scale > 0``);
 
 and the feature *window* of frame t concatenates the per-frame features of frames
 ``t, t - stride, ..., t - (window - 1) stride`` (the current frame first), so it only looks back
@@ -43,33 +45,42 @@ class FeatureExtractor:
 
     ``fps``: frame rate of the sensor frames (Hz); ``cutoff_hz``: low-pass cutoff separating tilt
     from dynamics (Hz); ``dynamic_scale``: weight of the dynamic residual (per g) against the
-    unit tilt vector; ``window``: frames in the feature window (>= 1); ``stride``: frames between
-    window entries (>= 1), so the window spans ``(window - 1) * stride / fps`` seconds.
-    Features of one frame: ``6 S`` numbers for S sensors (all tilts, then all dynamics);
-    a window: ``window * 6 S`` numbers, current frame first.
+    unit tilt vector; ``raw_scale``: weight of the standardized reading (0: left out), which needs
+    ``channel_mean`` and ``channel_scale`` ``(3 S,)`` g (e.g. ``model.standardization``);
+    ``window``: frames in the feature window (>= 1); ``stride``: frames between window entries
+    (>= 1), so the window spans ``(window - 1) * stride / fps`` seconds.
+    Features of one frame: ``6 S`` numbers for S sensors (all tilts, then all dynamics), ``9 S``
+    with the raw part (then the standardized readings); a window: ``window`` of those, current
+    frame first.
     """
 
-    def __init__(self, fps=60.0, cutoff_hz=3.0, dynamic_scale=1.0, window=4, stride=2):
+    def __init__(self, fps=60.0, cutoff_hz=3.0, dynamic_scale=1.0, window=4, stride=2,
+                 raw_scale=0.0, channel_mean=None, channel_scale=None):
         if int(window) < 1 or int(stride) < 1:
             raise ValueError(f"window and stride must be >= 1, got {window} and {stride}")
+        if raw_scale and (channel_mean is None or channel_scale is None):
+            raise ValueError("raw_scale > 0 needs channel_mean and channel_scale")
         self.fps = float(fps)
         self.cutoff_hz = float(cutoff_hz)
         self.dynamic_scale = float(dynamic_scale)
         self.window = int(window)
         self.stride = int(stride)
+        self.raw_scale = float(raw_scale)
+        self.channel_mean = None if channel_mean is None else np.asarray(channel_mean, float)
+        self.channel_scale = None if channel_scale is None else np.asarray(channel_scale, float)
         self.b, self.a = butterworth_lowpass(self.cutoff_hz, self.fps)
 
     def n_features(self, n_channels):
         """Length of a feature window for ``n_channels`` (= 3 S) sensor channels."""
-        return self.window * 2 * n_channels
+        return self.window * (3 if self.raw_scale else 2) * n_channels
 
     def frame_features(self, c, takes=None):
-        """Per-frame features ``(n, 6 S) float64`` of ``c (n, 3 S)`` g; the filter restarts per take.
+        """Per-frame features ``(n, 6 S or 9 S) float64`` of ``c (n, 3 S)`` g; the filter restarts per take.
 
         ``takes (n,)`` int take ids (frames of one take contiguous), ``None`` for one take.
         """
         c = _as_frames(c)
-        out = np.empty((c.shape[0], 2 * c.shape[1]))
+        out = np.empty((c.shape[0], self.n_features(c.shape[1]) // self.window))
         for start, stop in take_ranges(c.shape[0], takes):
             state = FilterState(self.b, self.a)
             for t in range(start, stop):
@@ -78,7 +89,7 @@ class FeatureExtractor:
         return out
 
     def transform(self, c, takes=None):
-        """Feature windows ``(n, window * 6 S) float64`` of ``c (n, 3 S)`` g, per take.
+        """Feature windows ``(n, n_features(3 S)) float64`` of ``c (n, 3 S)`` g, per take.
 
         Row t concatenates the frame features of ``t, t - stride, ...``, clamped at the start of
         t's take; equals :meth:`FeatureStream.step` called on each take's frames in turn.
@@ -94,14 +105,17 @@ class FeatureExtractor:
     def get_params(self):
         """Constructor parameters as a dict."""
         return {"fps": self.fps, "cutoff_hz": self.cutoff_hz, "dynamic_scale": self.dynamic_scale,
-                "window": self.window, "stride": self.stride}
+                "window": self.window, "stride": self.stride, "raw_scale": self.raw_scale,
+                "channel_mean": self.channel_mean, "channel_scale": self.channel_scale}
 
     def _features_of(self, c, g_lp):
-        """Frame features ``(6 S,)`` of one reading ``c (3 S,)`` and its low-passed ``g_lp``."""
+        """Frame features of one reading ``c (3 S,)`` and its low-passed ``g_lp``."""
         g = g_lp.reshape(-1, 3)
         norm = np.maximum(np.sqrt(np.einsum("ij,ij->i", g, g)), 1e-6)
-        tilt = (g / norm[:, None]).reshape(-1)
-        return np.concatenate([tilt, (c - g_lp) * self.dynamic_scale])
+        parts = [(g / norm[:, None]).reshape(-1), (c - g_lp) * self.dynamic_scale]
+        if self.raw_scale:
+            parts.append((c - self.channel_mean) / self.channel_scale * self.raw_scale)
+        return np.concatenate(parts)
 
 
 class FilterState:
@@ -145,7 +159,7 @@ class FeatureStream:
         self._window = WindowBuffer(self.extractor.window, self.extractor.stride)
 
     def step(self, c):
-        """Feature window ``(window * 6 S,) float64`` of the newest reading ``c (3 S,)`` g."""
+        """Feature window ``(n_features(3 S),) float64`` of the newest reading ``c (3 S,)`` g."""
         g_lp = self._filter.step(c)
         return self._window.push(self.extractor._features_of(self._filter.last, g_lp))
 

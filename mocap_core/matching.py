@@ -16,10 +16,12 @@ database frames that continue the previous match are favoured over isolated look
   now. The best ``n_candidates`` stay in the pool;
 - the output blends the poses of the ``n_blend`` cheapest candidates with weights ``1 / cost``
   (quaternions hemisphere-aligned, renormalized), then a causal exponential filter
-  ``y_t = (1 - smoothing) x_t + smoothing y_{t-1}`` (``smoothing = 1 - alpha``).
+  ``y_t = (1 - smoothing) x_t + smoothing y_{t-1}`` (``smoothing = 1 - alpha``), applied
+  ``smoothing_passes`` times in cascade (:class:`~mocap_core.neighbours.PoseFilter`).
 
 Everything is causal: the output of frame t uses sensor frames up to t only; the exponential
-filter adds ``smoothing / (1 - smoothing)`` frames of lag (0.7 -> 2.3 frames, 39 ms at 60 Hz).
+filter adds ``passes * smoothing / (1 - smoothing)`` frames of lag (one pass of 0.7: 2.3 frames,
+39 ms at 60 Hz).
 Runtime needs numpy only (scipy's ``cKDTree`` speeds up the neighbour search when present,
 same results: :class:`~mocap_core.neighbours.NeighbourIndex`).
 """
@@ -27,7 +29,8 @@ same results: :class:`~mocap_core.neighbours.NeighbourIndex`).
 import numpy as np
 
 from .features import FeatureExtractor, take_ranges
-from .neighbours import NeighbourIndex, blend_poses
+from .model import standardization
+from .neighbours import NeighbourIndex, PoseFilter, blend_poses
 from .synthesis import Synthesizer, normalize_pose
 
 
@@ -39,17 +42,19 @@ class MotionMatchingModel:
     ``n_components``: PCA dimensions of a window (``None``: no projection).
     Matching: ``n_candidates`` kept, ``n_fresh`` nearest neighbours added per frame,
     ``n_blend`` poses blended, ``decay`` (per frame) and ``horizon`` (frames) of the trajectory
-    cost; ``smoothing`` in ``[0, 1)``: the default exponential filter of the synthesizer.
+    cost; ``smoothing`` in ``[0, 1)`` and ``smoothing_passes``: the synthesizer's default
+    exponential filter (:class:`~mocap_core.neighbours.PoseFilter`).
     """
 
     method = "match"
 
-    def __init__(self, fps=60.0, cutoff_hz=3.0, dynamic_scale=1.0, window=4, stride=2,
-                 n_components=32, n_candidates=30, n_fresh=10, n_blend=5, decay=0.8,
-                 horizon=12, smoothing=0.7):
+    def __init__(self, fps=60.0, cutoff_hz=3.0, dynamic_scale=1.0, raw_scale=1.0, window=1,
+                 stride=2, n_components=40, n_candidates=30, n_fresh=20, n_blend=20, decay=0.5,
+                 horizon=2, smoothing=0.5, smoothing_passes=3):
         self.fps = fps
         self.cutoff_hz = cutoff_hz
         self.dynamic_scale = dynamic_scale
+        self.raw_scale = raw_scale
         self.window = window
         self.stride = stride
         self.n_components = n_components
@@ -59,18 +64,21 @@ class MotionMatchingModel:
         self.decay = decay
         self.horizon = horizon
         self.smoothing = smoothing
+        self.smoothing_passes = smoothing_passes
 
     def get_params(self):
         """Constructor parameters as a dict (JSON-ready)."""
         return {name: getattr(self, name) for name in (
-            "fps", "cutoff_hz", "dynamic_scale", "window", "stride", "n_components",
-            "n_candidates", "n_fresh", "n_blend", "decay", "horizon", "smoothing")}
+            "fps", "cutoff_hz", "dynamic_scale", "raw_scale", "window", "stride", "n_components",
+            "n_candidates", "n_fresh", "n_blend", "decay", "horizon", "smoothing",
+            "smoothing_passes")}
 
     def extractor(self):
         """The :class:`~mocap_core.features.FeatureExtractor` of this model's parameters."""
         return FeatureExtractor(fps=self.fps, cutoff_hz=self.cutoff_hz,
                                 dynamic_scale=self.dynamic_scale, window=self.window,
-                                stride=self.stride)
+                                stride=self.stride, raw_scale=self.raw_scale,
+                                channel_mean=self.c_mean_, channel_scale=self.c_scale_)
 
     def fit(self, c, q, takes=None):
         """Learn from sensor frames ``c (n, C) float32 g`` and poses ``q (n, 4K)``.
@@ -83,6 +91,7 @@ class MotionMatchingModel:
         if c.ndim != 2 or q.ndim != 2 or len(c) != len(q) or q.shape[1] % 4:
             raise ValueError(f"expected c (n, C) and q (n, 4K) with the same n, got {c.shape} "
                              f"and {q.shape}")
+        self.c_mean_, self.c_scale_ = standardization(c)
         windows = self.extractor().transform(c, takes)
         self.feature_mean_ = windows.mean(axis=0)
         self.projection_ = _pca_projection(windows - self.feature_mean_, self.n_components)
@@ -119,8 +128,7 @@ class MotionMatchingModel:
         """The learned state as plain numeric arrays (for the model file)."""
         return {"features": self.features_, "q": self.q_, "next": self.next_,
                 "take_start": self.take_start_, "feature_mean": self.feature_mean_,
-                "projection": self.projection_,
-                "n_channels": np.array(self.n_channels_, dtype=np.int64)}
+                "projection": self.projection_, "c_mean": self.c_mean_, "c_scale": self.c_scale_}
 
     @classmethod
     def from_arrays(cls, arrays, params):
@@ -132,7 +140,9 @@ class MotionMatchingModel:
         model.take_start_ = np.asarray(arrays["take_start"], dtype=np.int64)
         model.feature_mean_ = np.asarray(arrays["feature_mean"], dtype=np.float64)
         model.projection_ = np.asarray(arrays["projection"], dtype=np.float64)
-        model.n_channels_ = int(arrays["n_channels"])
+        model.c_mean_ = np.asarray(arrays["c_mean"], dtype=np.float64)
+        model.c_scale_ = np.asarray(arrays["c_scale"], dtype=np.float64)
+        model.n_channels_ = len(model.c_mean_)
         model.n_outputs_ = model.q_.shape[1]
         model._index = None
         return model
@@ -149,9 +159,7 @@ class MatchingSynthesizer(Synthesizer):
 
     def __init__(self, model, smoothing=None, use_kdtree=True):
         smoothing = model.smoothing if smoothing is None else smoothing
-        if not 0.0 <= smoothing < 1.0:
-            raise ValueError(f"smoothing must be in [0, 1), got {smoothing}")
-        self.smoothing = float(smoothing)
+        self.filter = PoseFilter(smoothing, model.smoothing_passes)
         self._index = model.neighbour_index(use_kdtree)
         self._lags = np.arange(int(model.horizon))
         self._lag_weights = float(model.decay) ** self._lags
@@ -159,6 +167,7 @@ class MatchingSynthesizer(Synthesizer):
 
     def reset(self):
         super().reset()
+        self.filter.reset()
         self._features = self.model.extractor().stream()
         self._history = np.zeros((len(self._lags), self.model.features_.shape[1]))
         self._count = 0
@@ -174,10 +183,7 @@ class MatchingSynthesizer(Synthesizer):
         z = (self._features.step(c) - self.model.feature_mean_) @ self.model.projection_
         self._remember(z)
         self._update_pool(z)
-        pose = self._blend()
-        if self._previous is not None and self.smoothing > 0.0:
-            pose = (1.0 - self.smoothing) * pose + self.smoothing * self._previous
-        return self._finish(pose)
+        return self._finish(self.filter(self._blend()))
 
     def run(self, frames):
         """Sensor frames ``(n, C)`` -> poses ``(n, 4K)``: exactly ``step`` in a loop."""

@@ -31,7 +31,7 @@ likelihood under each kept cluster (normalized to sum to one), renormalize per j
 
 import numpy as np
 
-from .rbf import GaussianRBF, single_threaded_fit, squared_distances
+from .rbf import GaussianRBF, single_threaded_fit
 from .synthesis import ManifoldSynthesizer, align_pose, mean_pose, normalize_pose
 
 #: Standard deviations below this (in g) count as a constant channel and are not scaled.
@@ -239,7 +239,9 @@ class ManifoldModel:
     def _gated_chunk(self, c, top_k):
         x = (c - self.c_mean_) / self.c_scale_
         k = min(int(top_k), self.n_clusters_)
-        nearest = np.argsort(squared_distances(x, self.gate_means_), axis=1, kind="stable")[:, :k]
+        # direct differences (not the BLAS expansion): a frame ranks the same alone or in a batch
+        d2 = np.sum((x[:, None, :] - self.gate_means_[None, :, :]) ** 2, axis=2)
+        nearest = np.argsort(d2, axis=1, kind="stable")[:, :k]
         log_likelihood = np.empty(nearest.shape)
         members = [np.nonzero(nearest == cluster) for cluster in range(self.n_clusters_)]
         for cluster, (rows, slots) in enumerate(members):

@@ -1,4 +1,5 @@
-"""Exact nearest-neighbour search over database features, and blending of database poses.
+"""Exact nearest-neighbour search over database features, blending of database poses, and the
+causal exponential filter of the output poses.
 
 Numpy only at runtime; scipy's ``cKDTree`` is used when importable and asked for, as a faster
 way to the same answer: both paths shortlist a few extra rows, then rank the shortlist by the
@@ -8,7 +9,7 @@ more than ``SHORTLIST_EXTRA`` rows tie at the k-th distance.
 
 import numpy as np
 
-from .synthesis import joint_quaternions
+from .synthesis import align_pose, joint_quaternions
 
 #: Extra rows shortlisted beyond k before the exact float64 ranking.
 SHORTLIST_EXTRA = 4
@@ -115,3 +116,41 @@ def blend_poses(poses, weights, reference=None):
     norms = np.linalg.norm(blended, axis=-1, keepdims=True)
     blended = np.where(norms > 1e-12, blended / np.maximum(norms, 1e-12), ref)
     return blended.reshape(blended.shape[:-2] + (-1,))
+
+
+class PoseFilter:
+    """Causal exponential smoothing of pose vectors, ``passes`` filters in cascade.
+
+    Each pass: ``y_t = (1 - smoothing) x_t + smoothing y_{t-1}`` per number, ``x_t`` first flipped
+    into ``y_{t-1}``'s hemisphere per joint; the first frame passes unchanged. ``smoothing`` in
+    ``[0, 1)`` (0: no smoothing). Lag at low frequencies: ``passes * smoothing / (1 - smoothing)``
+    frames. Outputs are not renormalized (the synthesizer does that).
+    """
+
+    def __init__(self, smoothing=0.0, passes=1):
+        if not 0.0 <= smoothing < 1.0:
+            raise ValueError(f"smoothing must be in [0, 1), got {smoothing}")
+        if int(passes) < 1:
+            raise ValueError(f"passes must be >= 1, got {passes}")
+        self.smoothing = float(smoothing)
+        self.passes = int(passes)
+        self.reset()
+
+    def reset(self):
+        """Forget the past."""
+        self._stages = [None] * self.passes
+
+    def lag_frames(self):
+        """Low-frequency delay of the filter in frames."""
+        return self.passes * self.smoothing / (1.0 - self.smoothing)
+
+    def __call__(self, pose):
+        """Filtered pose ``(4K,) float64`` of the new pose ``(4K,)``."""
+        x = np.asarray(pose, dtype=np.float64)
+        if self.smoothing == 0.0:
+            return x
+        for k, previous in enumerate(self._stages):
+            if previous is not None:
+                x = (1.0 - self.smoothing) * align_pose(x, previous) + self.smoothing * previous
+            self._stages[k] = x
+        return x

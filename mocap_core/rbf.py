@@ -5,7 +5,8 @@ The network of the method (Xie et al., section "RBF networks"):
     y(x) = y_mean + sum_i w_i exp(-|x - c_i|^2 / sigma_i^2)
 
 - ``x`` is a (standardized) sensor frame, ``y`` a pose vector (unit quaternions per joint, not
-  renormalized here; the callers renormalize).
+  renormalized here; the callers renormalize). The paper's output matrix ``A`` is absorbed
+  into the weights ``w_i`` (one weight vector per center).
 - Centers ``c_i``: every training sample when there are at most ``n_centers`` of them, else the
   ``n_centers`` k-means centroids of the samples (scikit-learn ``KMeans``, one initialization,
   seeded), which follow the data density (farthest-point sampling would favour outliers).

@@ -4,8 +4,8 @@ The baseline the temporal methods must beat: each frame's query is the standardi
 frames ``t, t - stride, ..., t - (window - 1) stride`` (clamped at the start of the take, so
 windows never cross takes), matched against the same windows of the database; the output blends
 the k nearest database poses with inverse-distance weights (hemisphere-aligned, renormalized),
-optionally followed by the causal exponential filter of
-:class:`~mocap_core.synthesis.FrameSynthesizer`. Numpy only at runtime (brute force by default;
+optionally followed by the causal exponential filter
+:class:`~mocap_core.neighbours.PoseFilter`. Numpy only at runtime (brute force by default;
 scipy's kd-tree on request, same results).
 """
 
@@ -13,8 +13,8 @@ import numpy as np
 
 from .features import WindowBuffer, window_rows
 from .model import check_frames, check_training_data, standardization
-from .neighbours import NeighbourIndex, blend_poses
-from .synthesis import Synthesizer, align_pose, normalize_pose
+from .neighbours import NeighbourIndex, PoseFilter, blend_poses
+from .synthesis import Synthesizer, normalize_pose
 
 #: Distance (standardized units) below which a neighbour counts as an exact match.
 MIN_DISTANCE = 1e-6
@@ -23,24 +23,26 @@ MIN_DISTANCE = 1e-6
 class WindowedKNNModel:
     """k nearest database windows of standardized raw sensor frames.
 
-    ``window`` frames per query, ``stride`` frames apart; ``n_neighbors`` k; ``smoothing``:
-    the synthesizer's default exponential filter weight of the previous output, ``[0, 1)``.
+    ``window`` frames per query, ``stride`` frames apart; ``n_neighbors`` k; ``smoothing``
+    ``[0, 1)`` and ``smoothing_passes``: the synthesizer's default exponential filter
+    (:class:`~mocap_core.neighbours.PoseFilter`; 0: none).
     Learned: ``c_mean_``, ``c_scale_`` (C,) g; ``windows_ (n, window C) float32``; ``q_ (n, 4K)``
     unit poses; ``n_channels_``; ``n_outputs_``.
     """
 
     method = "wknn"
 
-    def __init__(self, window=5, stride=1, n_neighbors=10, smoothing=0.0):
+    def __init__(self, window=5, stride=1, n_neighbors=10, smoothing=0.0, smoothing_passes=1):
         self.window = window
         self.stride = stride
         self.n_neighbors = n_neighbors
         self.smoothing = smoothing
+        self.smoothing_passes = smoothing_passes
 
     def get_params(self):
         """Constructor parameters as a JSON-ready dict."""
         return {"window": self.window, "stride": self.stride, "n_neighbors": self.n_neighbors,
-                "smoothing": self.smoothing}
+                "smoothing": self.smoothing, "smoothing_passes": self.smoothing_passes}
 
     def fit(self, c, q, takes=None):
         """Learn from ``c (n, C) float32 g``, ``q (n, 4K)``; ``takes (n,)`` ids bound windows."""
@@ -107,20 +109,20 @@ class WindowedKNNModel:
 class WindowedSynthesizer(Synthesizer):
     """Streaming windowed kNN: ``step`` keeps the last frames and blends the k nearest poses.
 
-    ``smoothing`` in ``[0, 1)``: ``y_t = (1 - smoothing) x_t + smoothing y_{t-1}`` (``None``:
-    the model's default); ``use_kdtree``: scipy's kd-tree if importable.
+    ``smoothing`` in ``[0, 1)``: the weight of the previous output in the model's
+    :class:`~mocap_core.neighbours.PoseFilter` (``None``: the model's default); ``use_kdtree``:
+    scipy's kd-tree if importable.
     """
 
     def __init__(self, model, smoothing=None, use_kdtree=False):
         smoothing = model.smoothing if smoothing is None else smoothing
-        if not 0.0 <= smoothing < 1.0:
-            raise ValueError(f"smoothing must be in [0, 1), got {smoothing}")
-        self.smoothing = float(smoothing)
+        self.filter = PoseFilter(smoothing, model.smoothing_passes)
         self._index = model.neighbour_index(use_kdtree)
         super().__init__(model)
 
     def reset(self):
         super().reset()
+        self.filter.reset()
         self._window = WindowBuffer(self.model.window, self.model.stride)
 
     def step(self, c):
@@ -129,10 +131,7 @@ class WindowedSynthesizer(Synthesizer):
         nearest, distances = self._index.query(self._window.push(self.model.standardize(c)),
                                                self.model.n_neighbors)
         pose = blend_poses(self.model.q_[nearest].astype(np.float64), _weights(distances))
-        if self._previous is not None and self.smoothing > 0.0:
-            pose = ((1.0 - self.smoothing) * align_pose(pose, self._previous)
-                    + self.smoothing * self._previous)
-        return self._finish(pose)
+        return self._finish(self.filter(pose))
 
     def run(self, frames):
         """Sensor frames ``(n, C)`` -> poses ``(n, 4K)``: exactly ``step`` in a loop."""

@@ -24,11 +24,10 @@ bone names. Errors print ``error: <message>`` and exit with status 2 (pass
 
 import argparse
 import sys
-import tempfile
 from pathlib import Path
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-PACKAGE = "lowcost_mocap"
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # blender --python does not add it
+from repo_package import import_repository_package  # noqa: E402
 
 
 def script_arguments(argv):
@@ -57,16 +56,6 @@ def parse_args(arguments):
     if args.armature is None and not args.create_armature:
         parser.error("--armature NAME is required (or --create-armature)")
     return args
-
-
-def import_addon():
-    """The add-on package, imported from this repository as ``lowcost_mocap.addon``."""
-    folder = Path(tempfile.mkdtemp(prefix="mocap-batch-"))
-    (folder / PACKAGE).symlink_to(REPO_ROOT, target_is_directory=True)
-    sys.path.insert(0, str(folder))
-    import importlib
-
-    return importlib.import_module(f"{PACKAGE}.addon")
 
 
 def action_names(args):
@@ -130,7 +119,7 @@ def run(args):
 
 def main(argv=None):
     args = parse_args(script_arguments(sys.argv if argv is None else argv))
-    import_addon()
+    import_repository_package()
     from lowcost_mocap.mocap_core.errors import MocapError
 
     try:

@@ -12,6 +12,7 @@ frames repeated), split into synthesis and retarget + keying.
 """
 
 import argparse
+import shutil
 import statistics
 import sys
 import tempfile
@@ -20,19 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-PACKAGE = "lowcost_mocap"
-
-
-def import_package():
-    """Import this repository as ``lowcost_mocap`` (as the extension install does)."""
-    folder = Path(tempfile.mkdtemp(prefix="mocap-bench-"))
-    (folder / PACKAGE).symlink_to(REPO_ROOT, target_is_directory=True)
-    sys.path.insert(0, str(folder))
-    import importlib
-
-    importlib.import_module(f"{PACKAGE}.addon")
-    return folder
+from repo_package import import_repository_package
 
 
 def parse_args(argv):
@@ -48,9 +37,9 @@ def parse_args(argv):
 def trained_package(args, folder):
     """The model package to benchmark, and the sensor CSV of a take it was not trained on."""
     from lowcost_mocap.mocap_core.data import cmu_index
+    from lowcost_mocap.mocap_core.commands.evaluation import fit_package
     from lowcost_mocap.mocap_core.database import build_database, read_take
-    from lowcost_mocap.mocap_core.modelfile import ModelPackage, create_model, load_model, \
-        save_model
+    from lowcost_mocap.mocap_core.modelfile import load_model, save_model
     from lowcost_mocap.mocap_core.sensorfile import write_sensor_csv
     from lowcost_mocap.mocap_core.sensors import simulate_readings
 
@@ -59,12 +48,8 @@ def trained_package(args, folder):
     if model_path is None:
         started = time.perf_counter()
         database = build_database(takes[:args.takes], progress=False)
-        model = create_model(args.method).fit(database.c, database.q, database.take)
         model_path = folder / "bench-model.npz"
-        save_model(model_path, ModelPackage(
-            model=model, skeleton=database.skeleton, joint_names=list(database.joint_names),
-            layout=database.layout, fps=database.fps,
-            rest_root_position=database.root_position[0]))
+        save_model(model_path, fit_package(args.method, database))
         print(f"trained {args.method} on {args.takes} takes ({database.n_frames} frames) in "
               f"{time.perf_counter() - started:.1f} s")
     package = load_model(model_path)
@@ -113,6 +98,29 @@ def bench_live(package, csv_path, obj, bone_map, ticks):
         len(retargeter.bone_names)
 
 
+def bench_tick_parts(package, frames, obj, bone_map, ticks):
+    """Median ms of the tick's parts: synthesizer step, retarget, pose write."""
+    from lowcost_mocap.addon.bake import retargeter_for
+    from lowcost_mocap.addon.rig import PoseWriter
+
+    synthesizer = package.model.synthesizer()
+    retargeter = retargeter_for(obj, package, bone_map)
+    writer = PoseWriter(obj, retargeter.bone_names)
+    parts = {"synthesize": [], "retarget": [], "write": []}
+    for tick in range(ticks):
+        started = time.perf_counter()
+        pose = synthesizer.step(frames[tick % len(frames)])
+        synthesized = time.perf_counter()
+        rotations = retargeter.local_rotations(pose)[0]
+        retargeted = time.perf_counter()
+        writer.write(rotations)
+        written = time.perf_counter()
+        parts["synthesize"].append(synthesized - started)
+        parts["retarget"].append(retargeted - synthesized)
+        parts["write"].append(written - retargeted)
+    return {name: statistics.median(values) * 1000.0 for name, values in parts.items()}
+
+
 def bench_bake(package, frames, obj, bone_map, n_frames):
     """Seconds to bake ``n_frames`` sensor frames: (total, synthesis, retarget + keys)."""
     from lowcost_mocap.addon import bake, keying
@@ -136,9 +144,8 @@ def bench_bake(package, frames, obj, bone_map, n_frames):
 
 def main(argv=None):
     args = parse_args(sys.argv[1:] if argv is None else argv)
-    folder = import_package()
-    import shutil
-
+    import_repository_package()
+    folder = Path(tempfile.mkdtemp(prefix="mocap-bench-"))
     import bpy
 
     from lowcost_mocap.addon import rig
@@ -152,6 +159,8 @@ def main(argv=None):
     median, p95, n_bones = bench_live(package, csv_path, obj, bone_map, args.ticks)
     print(f"live tick ({n_bones} bones, {args.ticks} ticks): median {median:.3f} ms, "
           f"95th percentile {p95:.3f} ms (target <= 2 ms median)")
+    parts = bench_tick_parts(package, frames, obj, bone_map, args.ticks)
+    print("  tick parts (median ms): " + ", ".join(f"{k} {v:.3f}" for k, v in parts.items()))
     total, synthesis, keys, keyed = bench_bake(package, frames, obj, bone_map, args.bake_frames)
     print(f"bake {args.bake_frames} frames onto {keyed} bones: {total:.2f} s "
           f"(synthesis {synthesis:.2f} s, retarget + keys {keys:.2f} s; target <= 2 s)")

@@ -10,9 +10,11 @@ Steps:
    platform of :data:`PLATFORMS` and Python of :data:`PYTHONS`, one platform per pip call
    (mixing platforms in one call silently picks the wrong one), into ``wheels/`` (numpy is not
    bundled: Blender ships it).
-2. Write the ``wheels = [...]`` list of ``blender_manifest.toml`` (``./wheels/<file>``).
-3. Stage the package (root ``__init__.py``, the manifest, ``addon/``, ``mocap_core/``, the
-   wheels) in a temporary folder, so the build never sees tests, scripts or virtualenvs.
+2. Write the ``wheels = [...]`` list of ``blender_manifest.toml`` (``./wheels/<file>``) when
+   building for every platform.
+3. Stage the package (root ``__init__.py``, the manifest with ``platforms`` set to those
+   built, ``addon/``, ``mocap_core/``, the wheels) in a temporary folder, so the build never
+   sees tests, scripts or virtualenvs.
 4. Validate with Blender's own extension tool (``blender_ext.py`` of the installed ``bpy``
    module, with Blender's tag list) and build, split per platform when wheels are bundled.
 
@@ -55,6 +57,7 @@ PYTHONS = ("3.11", "3.13")
 PACKAGE_FILES = ("__init__.py", MANIFEST, "addon", "mocap_core")
 
 _WHEELS_LIST = re.compile(r"^wheels\s*=\s*\[.*?\]", re.MULTILINE | re.DOTALL)
+_PLATFORMS_LIST = re.compile(r"^platforms\s*=\s*\[.*?\]", re.MULTILINE | re.DOTALL)
 
 
 class BuildError(Exception):
@@ -146,6 +149,14 @@ def manifest_with_wheels(text, wheel_files):
     return _WHEELS_LIST.sub(lambda match: replacement, text, count=1)
 
 
+def manifest_with_platforms(text, platforms):
+    """The manifest ``text`` with its ``platforms = [...]`` list set to ``platforms``."""
+    if not _PLATFORMS_LIST.search(text):
+        raise BuildError(f"{MANIFEST} has no 'platforms = [...]' list to fill in")
+    replacement = "platforms = [" + ", ".join(f'"{p}"' for p in platforms) + "]"
+    return _PLATFORMS_LIST.sub(lambda match: replacement, text, count=1)
+
+
 def stage_package(staging, manifest_text, wheels_dir, wheel_files):
     """Copy the package files, ``manifest_text`` and the chosen wheels into ``staging``."""
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc")
@@ -214,7 +225,8 @@ def build(args):
     with tempfile.TemporaryDirectory(prefix="mocap-extension-") as folder:
         staging = Path(folder) / "lowcost_mocap"
         staging.mkdir()
-        stage_package(staging, manifest_text, args.wheels_dir, wheel_files)
+        stage_package(staging, manifest_with_platforms(manifest_text, platforms),
+                      args.wheels_dir, wheel_files)
         print(run_blender_ext(blender_ext, ["validate", str(staging)]))
         started = time.time()
         command = ["build", "--source-dir", str(staging), "--output-dir", str(args.output_dir)]

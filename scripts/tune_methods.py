@@ -40,28 +40,31 @@ MAX_LAG = 8
 def variants(grid):
     """``[(label, model)]`` to compare: the baselines, then matching and windowed variants."""
     out = [("mean", MeanPoseModel()), ("knn k=10", NearestNeighbourModel()),
-           ("wknn w=5", WindowedKNNModel())]
-    out += [(f"wknn w=5 s={s}", WindowedKNNModel(smoothing=s)) for s in (0.5, 0.7)]
-    out += [("match default", MotionMatchingModel())]
+           ("wknn w=5", WindowedKNNModel()),
+           ("wknn w=5 smoothing=0.7", WindowedKNNModel(smoothing=0.7)),
+           ("wknn w=5 smoothing=0.5x3", WindowedKNNModel(smoothing=0.5, smoothing_passes=3)),
+           ("match default", MotionMatchingModel())]
     if grid == "quick":
         return out
     base = MotionMatchingModel().get_params()
     grid_points = {
-        "smoothing": [0.0, 0.5, 0.6],
-        "dynamic_scale": [0.25, 0.5, 2.0],
-        "cutoff_hz": [1.5, 5.0],
-        "window": [1, 2, 6],
-        "stride": [1, 3],
-        "n_components": [16, 48, None],
-        "n_blend": [1, 3, 10],
-        "decay": [0.5, 0.7, 0.9],
-        "horizon": [1, 6, 20],
-        "n_fresh": [5, 20],
-        "n_candidates": [15, 60],
+        "smoothing": [0.0, 0.7],
+        "smoothing_passes": [1, 2],
+        "raw_scale": [0.0, 0.5, 2.0],
+        "dynamic_scale": [0.5, 2.0],
+        "cutoff_hz": [1.5, 6.0],
+        "window": [2, 4],
+        "n_components": [24, None],
+        "n_blend": [5, 10, 30],
+        "horizon": [1, 4, 12],
+        "decay": [0.3, 0.8],
     }
     for name, values in grid_points.items():
         for value in values:
             out.append((f"match {name}={value}", MotionMatchingModel(**{**base, name: value})))
+    out.append(("match old (w=4 s=2 raw=0 h=12 d=0.8 k=5 s=0.7x1)", MotionMatchingModel(
+        **{**base, "window": 4, "raw_scale": 0.0, "horizon": 12, "decay": 0.8, "n_fresh": 10,
+           "n_blend": 5, "n_components": 32, "smoothing": 0.7, "smoothing_passes": 1})))
     return out
 
 

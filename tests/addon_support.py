@@ -1,9 +1,9 @@
 """Helpers for the add-on tests: import the repository as the extension package, isolate bpy.
 
-Outside an extension install the repository is not a package; :func:`import_addon` puts a
-temporary folder on ``sys.path`` holding a symlink ``lowcost_mocap -> <repository>`` and imports
-``lowcost_mocap.addon`` (so the add-on's relative ``..mocap_core`` imports resolve as they do in
-``bl_ext.<repo>.lowcost_mocap``). ``BLENDER_USER_RESOURCES`` points at a temporary folder before
+Outside an extension install the repository is not a package; :func:`import_addon` registers
+it as the package ``lowcost_mocap`` (``scripts/repo_package.py``) and imports
+``lowcost_mocap.addon``, so the add-on's relative ``..mocap_core`` imports resolve as they do in
+``bl_ext.<repo>.lowcost_mocap``. ``BLENDER_USER_RESOURCES`` points at a temporary folder before
 bpy is first imported; if another test file imported bpy earlier, that import decided it.
 """
 
@@ -19,9 +19,10 @@ import numpy as np
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-PACKAGE = "lowcost_mocap"
+sys.path.insert(0, str(REPO_ROOT / "scripts"))
+from repo_package import import_repository_package  # noqa: E402
 
-_TEMP = Path(tempfile.mkdtemp(prefix="mocap-addon-tests-"))
+_TEMP = Path(tempfile.gettempdir()) / f"mocap-addon-tests-{os.getpid()}"
 atexit.register(shutil.rmtree, _TEMP, True)
 
 
@@ -36,17 +37,13 @@ os.environ.setdefault("BLENDER_USER_RESOURCES", str(_TEMP / "blender-user"))
 
 def import_addon():
     """The add-on package ``lowcost_mocap.addon`` (imported from this repository)."""
-    link = _TEMP / "path" / PACKAGE
-    if not link.exists():
-        link.parent.mkdir(parents=True, exist_ok=True)
-        link.symlink_to(REPO_ROOT, target_is_directory=True)
-    if str(link.parent) not in sys.path:
-        sys.path.insert(0, str(link.parent))
-    return importlib.import_module(f"{PACKAGE}.addon")
+    import_repository_package()
+    return importlib.import_module("lowcost_mocap.addon")
 
 
 def temp_dir():
-    """The tests' private temporary folder (removed at exit)."""
+    """The tests' private temporary folder (created on first use, removed at the end)."""
+    _TEMP.mkdir(parents=True, exist_ok=True)
     return _TEMP
 
 
@@ -93,7 +90,7 @@ def world_rotations(obj, bone_names):
 
 
 def random_unit_quaternions(rng, shape, max_angle=1.2):
-    """Random unit quaternions ``shape + (4,)`` wxyz with rotation angles up to ``max_angle`` rad."""
+    """Random unit quaternions ``shape + (4,)`` wxyz, rotation angles up to ``max_angle`` rad."""
     axes = rng.normal(size=tuple(shape) + (3,))
     axes /= np.linalg.norm(axes, axis=-1, keepdims=True)
     angles = rng.uniform(0.0, max_angle, size=tuple(shape) + (1,))
@@ -112,22 +109,19 @@ def small_model_files(method="knn"):
 
     Built once per process; returns ``(model path, sensor CSV path, bvh path of the CSV's take)``.
     """
-    folder = _TEMP / f"model-{method}"
+    folder = temp_dir() / f"model-{method}"
     model_path, csv_path = folder / "model.npz", folder / "take.csv"
     takes = shortest_takes(3)
     if not model_path.exists():
+        from lowcost_mocap.mocap_core.commands.evaluation import fit_package
         from lowcost_mocap.mocap_core.database import build_database, read_take
-        from lowcost_mocap.mocap_core.modelfile import ModelPackage, create_model, save_model
+        from lowcost_mocap.mocap_core.modelfile import save_model
         from lowcost_mocap.mocap_core.sensorfile import write_sensor_csv
         from lowcost_mocap.mocap_core.sensors import SensorLayout, simulate_readings
 
         folder.mkdir(parents=True, exist_ok=True)
         database = build_database(takes[:2], progress=False)
-        model = create_model(method).fit(database.c, database.q, database.take)
-        save_model(model_path, ModelPackage(
-            model=model, skeleton=database.skeleton, joint_names=list(database.joint_names),
-            layout=database.layout, fps=database.fps,
-            rest_root_position=database.root_position[0]))
+        save_model(model_path, fit_package(method, database))
         motion, _ = read_take(takes[2])
         layout = SensorLayout.default()
         frames = simulate_readings(motion, layout, seed=1, fps=60.0)

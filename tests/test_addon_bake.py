@@ -107,3 +107,19 @@ def test_a_failed_training_is_reported_not_raised(registered):
     assert registered.model.status.startswith("training failed:")
     assert "no-such-folder" in registered.model.status
     assert not (temp_dir() / "never.npz").exists()
+
+
+def test_bone_map_preset_save_and_load_operators(registered):
+    registered.model.filepath = str(small_model_files()[0])
+    registered.rig.armature = cmu_rig("Hero")
+    bpy.ops.mocap.load_model()
+    registered.rig.bone_map["Head"].bone = "mixamorig:Neck1"
+    path = temp_dir() / "preset.json"
+    assert bpy.ops.mocap.bone_map_save(filepath=str(path)) == {'FINISHED'}
+    assert rig.BoneMap.load(path).mapping["Head"] == "mixamorig:Neck1"
+    registered.rig.bone_map["Head"].bone = ""
+    assert bpy.ops.mocap.bone_map_load(filepath=str(path)) == {'FINISHED'}
+    assert registered.rig.bone_map["Head"].bone == "mixamorig:Neck1"
+    path.write_text("{}")
+    with pytest.raises(RuntimeError, match="preset.json: not a bone map"):
+        bpy.ops.mocap.bone_map_load(filepath=str(path))

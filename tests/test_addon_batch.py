@@ -35,8 +35,8 @@ def expected_rotations(obj, package, bone_map, csv_path):
 def test_create_armature_bakes_each_take_and_saves(tmp_path):
     model_path, csv_path, _ = small_model_files()
     output = tmp_path / "out.blend"
-    result = run_script("--model", model_path, "--sensors", csv_path, "--sensors", csv_path,
-                        "--create-armature", "--action", "Walk", "--output", output)
+    result = run_script("--", "--model", model_path, "--sensors", csv_path, "--sensors", csv_path,
+                        "--create-armature", "--action", "Walk", "--output", output)  # as blender
     assert result.returncode == 0, result.stderr
     assert output.is_file()
     bpy.ops.wm.open_mainfile(filepath=str(output))

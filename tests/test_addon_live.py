@@ -118,7 +118,8 @@ def test_modal_operator_ticks_on_timer_events_and_stops_on_escape(setup):
         assert runtime.state.live.stats.frames_shown == 1
         assert settings.live.tick_ms > 0
         assert [row.name for row in settings.source.sensors] == list(setup.package.layout.names)
-        assert all(row.connected and abs(row.rate_hz - 60.0) < 0.1 for row in settings.source.sensors)
+        rows = settings.source.sensors
+        assert all(row.connected and abs(row.rate_hz - 60.0) < 0.1 for row in rows)
         assert modal(operator, bpy.context, SimpleNamespace(type='MOUSEMOVE')) == {'PASS_THROUGH'}
         assert modal(operator, bpy.context, SimpleNamespace(type='ESC')) == {'FINISHED'}
         assert runtime.state.live is None and not settings.live.running
@@ -150,3 +151,17 @@ def test_live_operator_reports_a_missing_model():
         assert runtime.state.live is None
     finally:
         addon.unregister()
+
+
+def test_live_operator_starts_a_session_and_unregister_stops_it(setup):
+    settings = register_with_settings(setup)
+    try:
+        assert bpy.ops.mocap.live() == {'RUNNING_MODAL'}
+        session = runtime.state.live
+        assert session is not None and settings.live.running
+        assert not bpy.ops.mocap.live.poll()  # one live session at a time
+        assert session.source.latest_frame() is not None  # the replay was started
+    finally:
+        addon.unregister()
+    assert runtime.state.live is None
+    assert session.source.latest_frame() is None  # stopped

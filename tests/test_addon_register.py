@@ -1,5 +1,7 @@
 """Registering and unregistering everything (bpy 4.5.15 hangs at exit if anything stays)."""
 
+from types import SimpleNamespace
+
 import bpy
 import pytest
 
@@ -47,5 +49,61 @@ def test_operators_report_missing_settings_instead_of_failing():
                 operator()
         assert not bpy.ops.mocap.live_stop.poll()
         assert not bpy.ops.mocap.record_start.poll()
+    finally:
+        addon.unregister()
+
+
+class RecordingLayout:
+    """Stands in for ``UILayout`` (none exists in background mode): checks every property and
+    operator a panel draws exists, and records them."""
+
+    def __init__(self, drawn):
+        self.drawn = drawn
+
+    def _child(self, *args, **kwargs):
+        return self
+
+    box = column = row = _child
+
+    def prop(self, data, name, **kwargs):
+        assert name in data.bl_rna.properties, f"{type(data).__name__} has no property {name!r}"
+        self.drawn.append(name)
+
+    def prop_search(self, data, name, search_data, search_name, **kwargs):
+        self.prop(data, name)
+        assert search_name in search_data.bl_rna.properties
+
+    def operator(self, idname, **kwargs):
+        module, name = idname.split(".")
+        assert getattr(getattr(bpy.ops, module), name).poll is not None
+        assert hasattr(bpy.types, f"{module.upper()}_OT_{name}"), idname
+        self.drawn.append(idname)
+
+    def label(self, **kwargs):
+        self.drawn.append(kwargs.get("text", ""))
+
+    def progress(self, **kwargs):
+        self.drawn.append("progress")
+
+
+def test_panels_draw_existing_properties_and_operators():
+    empty_scene()
+    addon.register()
+    try:
+        from addon_support import cmu_rig, small_model_files
+
+        settings = bpy.context.scene.lowcost_mocap
+        settings.model.filepath = str(small_model_files()[0])
+        settings.rig.armature = cmu_rig()
+        bpy.ops.mocap.load_model()
+        settings.model.training = True
+        drawn = []
+        for kind in ('WII', 'FILE', 'SIMULATED'):
+            settings.source.kind = kind
+            for panel in panels.CLASSES:
+                panel.draw(SimpleNamespace(layout=RecordingLayout(drawn)), bpy.context)
+        assert {"mocap.live", "mocap.bake", "mocap.train_model", "mocap.devices_scan",
+                "mocap.bone_map_auto", "mocap.record_start", "progress"} <= set(drawn)
+        assert drawn.count("bone") >= 3 * 21  # one bone field per joint of the model
     finally:
         addon.unregister()

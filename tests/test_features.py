@@ -92,3 +92,24 @@ def test_take_ranges_splits_runs():
     assert take_ranges(4, None) == [(0, 4)]
     with pytest.raises(ValueError, match="takes"):
         take_ranges(3, np.zeros(4))
+
+
+def test_simulated_sensors_of_a_still_pose_give_each_segments_tilt():
+    from mocap_core.data import cmu_index
+    from mocap_core.database import read_take
+    from mocap_core.sensors import SensorLayout, simulate_readings
+
+    path = next(info.path for info in cmu_index() if info.clip_id == "09_03")
+    motion, _ = read_take(path)
+    still = motion.slice(20, 21)
+    still = type(still)(still.skeleton, np.repeat(still.root_positions, 120, axis=0),
+                        np.repeat(still.rotations, 120, axis=0), still.fps)
+    layout = SensorLayout.default()
+    c = simulate_readings(still, layout, seed=3)
+    tilt = FeatureExtractor(window=1).transform(c)[:, :3 * len(layout)].reshape(len(c), -1, 3)
+    _, orientations = still.forward_kinematics()
+    bones = orientations[0, layout.resolve(still.skeleton)]
+    mounts = np.array([spec.rotation for spec in layout.sensors])
+    expected = quat.rotate(quat.conjugate(quat.multiply(bones, mounts)), np.array([0, 1.0, 0]))
+    angle = np.degrees(np.arccos(np.clip(np.sum(tilt[30:] * expected, axis=-1), -1, 1)))
+    assert angle.max() < 2.0

@@ -139,3 +139,20 @@ def test_blend_of_one_pose_and_of_sign_flipped_copies():
     np.testing.assert_allclose(blend_poses(q[None], [1.0]), q)
     flipped = np.stack([q, -q, q])
     assert angle_deg(blend_poses(flipped, [0.3, 0.3, 0.4])[None], q[None]).max() < 1e-6
+
+
+def test_real_database_take_played_back_follows_its_own_frames():
+    from mocap_core.data import cmu_index
+    from mocap_core.database import build_database
+
+    paths = [info.path for info in cmu_index() if info.clip_id in ("09_03", "02_03", "08_01")]
+    db = build_database(paths, progress=False)
+    model = MotionMatchingModel().fit(db.c, db.q, db.take)
+    frames = db.take_slice(1)
+    synthesizer = model.synthesizer(smoothing=0.0)
+    out, followed = [], []
+    for frame in db.c[frames]:
+        out.append(synthesizer.step(frame))
+        followed.append(synthesizer.candidates[0])
+    assert angle_deg(np.asarray(out), db.q[frames]).max() < 0.01
+    np.testing.assert_array_equal(followed, np.arange(len(db.c))[frames])

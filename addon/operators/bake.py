@@ -3,8 +3,8 @@
 import bpy
 
 from ..bake import bake_sensor_file
-from .common import (REPORTED_ERRORS, armature, bone_map, existing_file, model_package,
-                     scene_fps, settings)
+from .common import armature, bone_map, existing_file, model_package, reports_errors, \
+    scene_fps, settings
 
 
 class MOCAP_OT_bake(bpy.types.Operator):
@@ -14,20 +14,18 @@ class MOCAP_OT_bake(bpy.types.Operator):
     bl_label = "Bake"
     bl_options = {'REGISTER', 'UNDO'}
 
+    @reports_errors
     def execute(self, context):
         scene = context.scene
         bake_settings = settings(context).bake
+        obj, package, mapping = armature(context), model_package(context), bone_map(context)
+        path = existing_file(bake_settings.sensor_file, "sensor file")
         wm = context.window_manager
         wm.progress_begin(0.0, 1.0)
         try:
-            action = bake_sensor_file(
-                armature(context), model_package(context), bone_map(context),
-                existing_file(bake_settings.sensor_file, "sensor file"),
-                bake_settings.action_name, scene.frame_start, scene_fps(scene),
-                progress=wm.progress_update)
-        except REPORTED_ERRORS as error:
-            self.report({'ERROR'}, str(error))
-            return {'CANCELLED'}
+            action = bake_sensor_file(obj, package, mapping, path, bake_settings.action_name,
+                                      scene.frame_start, scene_fps(scene),
+                                      progress=wm.progress_update)
         finally:
             wm.progress_end()
         self.report({'INFO'}, f"baked action {action.name!r}")

@@ -1,5 +1,6 @@
 """What the operators share: the settings, the loaded model, the bone map, the source."""
 
+import functools
 import os
 from pathlib import Path
 
@@ -16,6 +17,21 @@ class UserError(MocapError):
 
 #: Errors reported in the interface (one line) instead of a traceback.
 REPORTED_ERRORS = (MocapError, OSError, ValueError)
+
+
+def reports_errors(execute):
+    """Wrap an operator's ``execute``: a :data:`REPORTED_ERRORS` exception becomes one ERROR
+    report (no traceback) and ``{'CANCELLED'}``."""
+
+    @functools.wraps(execute)
+    def wrapper(self, context):
+        try:
+            return execute(self, context)
+        except REPORTED_ERRORS as error:
+            self.report({'ERROR'}, str(error))
+            return {'CANCELLED'}
+
+    return wrapper
 
 
 def settings(context):

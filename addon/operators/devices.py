@@ -2,7 +2,7 @@
 
 import bpy
 
-from .common import REPORTED_ERRORS, model_package, settings, show_default_assignment
+from .common import model_package, reports_errors, settings, show_default_assignment
 
 
 class MOCAP_OT_devices_scan(bpy.types.Operator):
@@ -11,18 +11,15 @@ class MOCAP_OT_devices_scan(bpy.types.Operator):
     bl_idname = "mocap.devices_scan"
     bl_label = "Scan"
 
+    @reports_errors
     def execute(self, context):
         from ...mocap_core.devices.hid_transport import enumerate_hid, find_remotes, \
             no_remotes_message
 
         source = settings(context).source
-        try:
-            entries = enumerate_hid()
-            if not len(source.sensors):
-                show_default_assignment(source, model_package(context).layout)
-        except REPORTED_ERRORS as error:
-            self.report({'ERROR'}, str(error))
-            return {'CANCELLED'}
+        entries = enumerate_hid()
+        if not len(source.sensors):
+            show_default_assignment(source, model_package(context).layout)
         remotes = find_remotes(entries)
         source.remotes_found = len(remotes)
         if not remotes:
@@ -38,13 +35,9 @@ class MOCAP_OT_devices_default_assignment(bpy.types.Operator):
     bl_idname = "mocap.devices_default_assignment"
     bl_label = "Default Assignment"
 
+    @reports_errors
     def execute(self, context):
-        try:
-            layout = model_package(context).layout
-        except REPORTED_ERRORS as error:
-            self.report({'ERROR'}, str(error))
-            return {'CANCELLED'}
-        show_default_assignment(settings(context).source, layout)
+        show_default_assignment(settings(context).source, model_package(context).layout)
         return {'FINISHED'}
 
 

@@ -14,7 +14,7 @@ from ..bake import retargeter_for
 from ..live import LiveSession
 from ..rig import PoseWriter
 from .common import (REPORTED_ERRORS, armature, bone_map, model_package, open_source,
-                     redraw_sidebar, scene_fps, settings, show_sensor_status,
+                     redraw_sidebar, reports_errors, scene_fps, settings, show_sensor_status,
                      take_folder)
 
 #: Timer interval of the live loop, s (faster than the 60 Hz sensor frames).
@@ -90,13 +90,10 @@ class MOCAP_OT_live(bpy.types.Operator):
     def poll(cls, context):
         return runtime.state.live is None
 
+    @reports_errors
     def execute(self, context):
-        try:
-            session = build_session(context)
-            session.start()
-        except REPORTED_ERRORS as error:
-            self.report({'ERROR'}, str(error))
-            return {'CANCELLED'}
+        session = build_session(context)
+        session.start()
         runtime.state.live = session
         runtime.state.stop_requested = False
         settings(context).live.running = True
@@ -147,16 +144,12 @@ class MOCAP_OT_record_start(bpy.types.Operator):
     def poll(cls, context):
         return runtime.state.live is not None and runtime.state.live.recorder is None
 
+    @reports_errors
     def execute(self, context):
         live = settings(context).live
-        try:
-            folder = take_folder(live)
-            stamp = time.strftime("%Y%m%d-%H%M%S")
-            path = folder / f"{bpy.path.clean_name(live.take_name)}-{stamp}.csv"
-            runtime.state.live.start_recording(path)
-        except REPORTED_ERRORS as error:
-            self.report({'ERROR'}, str(error))
-            return {'CANCELLED'}
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        path = take_folder(live) / f"{bpy.path.clean_name(live.take_name)}-{stamp}.csv"
+        runtime.state.live.start_recording(path)
         runtime.state.record_start_frame = context.scene.frame_current
         live.recording = True
         self.report({'INFO'}, f"recording to {path}")
@@ -173,12 +166,9 @@ class MOCAP_OT_record_stop(bpy.types.Operator):
     def poll(cls, context):
         return runtime.state.live is not None and runtime.state.live.recorder is not None
 
+    @reports_errors
     def execute(self, context):
-        try:
-            stop_recording(context, self)
-        except REPORTED_ERRORS as error:
-            self.report({'ERROR'}, str(error))
-            return {'CANCELLED'}
+        stop_recording(context, self)
         return {'FINISHED'}
 
 

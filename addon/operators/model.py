@@ -7,7 +7,7 @@ from .. import runtime
 from ..rig import BoneMap
 from ..training import TrainingJob, method_params
 from .common import (REPORTED_ERRORS, UserError, absolute, model_package, redraw_sidebar,
-                     settings, show_bone_map, show_default_assignment)
+                     reports_errors, settings, show_bone_map, show_default_assignment)
 
 #: How often the Train operator polls its background job, s.
 POLL_INTERVAL_S = 0.25
@@ -102,12 +102,9 @@ class MOCAP_OT_train_model(bpy.types.Operator):
         context.window_manager.fileselect_add(self)
         return {'RUNNING_MODAL'}
 
+    @reports_errors
     def execute(self, context):
-        try:
-            start_training(context, self.filepath)
-        except REPORTED_ERRORS as error:
-            self.report({'ERROR'}, str(error))
-            return {'CANCELLED'}
+        start_training(context, self.filepath)
         wm = context.window_manager
         self._timer = wm.event_timer_add(POLL_INTERVAL_S, window=context.window)
         wm.modal_handler_add(self)

@@ -4,8 +4,8 @@ import bpy
 from bpy.props import StringProperty
 
 from ..rig import BoneMap, build_armature
-from .common import (REPORTED_ERRORS, absolute, armature, bone_map, model_package, settings,
-                     show_bone_map)
+from .common import absolute, armature, bone_map, model_package, reports_errors, settings, \
+    show_bone_map
 
 
 class MOCAP_OT_bone_map_auto(bpy.types.Operator):
@@ -14,13 +14,10 @@ class MOCAP_OT_bone_map_auto(bpy.types.Operator):
     bl_idname = "mocap.bone_map_auto"
     bl_label = "Auto-Fill"
 
+    @reports_errors
     def execute(self, context):
-        try:
-            package = model_package(context)
-            obj = armature(context)
-        except REPORTED_ERRORS as error:
-            self.report({'ERROR'}, str(error))
-            return {'CANCELLED'}
+        package = model_package(context)
+        obj = armature(context)
         result = BoneMap.auto_fill(package.joint_names, [bone.name for bone in obj.data.bones])
         show_bone_map(settings(context).rig, result, package.joint_names)
         self.report({'INFO'}, f"mapped {len(result)} of {len(package.joint_names)} joints")
@@ -41,12 +38,9 @@ class MOCAP_OT_bone_map_save(bpy.types.Operator):
         context.window_manager.fileselect_add(self)
         return {'RUNNING_MODAL'}
 
+    @reports_errors
     def execute(self, context):
-        try:
-            bone_map(context).save(absolute(self.filepath))
-        except REPORTED_ERRORS as error:
-            self.report({'ERROR'}, str(error))
-            return {'CANCELLED'}
+        bone_map(context).save(absolute(self.filepath))
         settings(context).rig.preset_path = self.filepath
         return {'FINISHED'}
 
@@ -64,15 +58,11 @@ class MOCAP_OT_bone_map_load(bpy.types.Operator):
         context.window_manager.fileselect_add(self)
         return {'RUNNING_MODAL'}
 
+    @reports_errors
     def execute(self, context):
         rig_settings = settings(context).rig
-        try:
-            loaded = BoneMap.load(absolute(self.filepath))
-            joints = model_package(context).joint_names
-        except REPORTED_ERRORS as error:
-            self.report({'ERROR'}, str(error))
-            return {'CANCELLED'}
-        show_bone_map(rig_settings, loaded, joints)
+        loaded = BoneMap.load(absolute(self.filepath))
+        show_bone_map(rig_settings, loaded, model_package(context).joint_names)
         rig_settings.preset_path = self.filepath
         return {'FINISHED'}
 
@@ -84,12 +74,9 @@ class MOCAP_OT_create_armature(bpy.types.Operator):
     bl_label = "Add Model Armature"
     bl_options = {'REGISTER', 'UNDO'}
 
+    @reports_errors
     def execute(self, context):
-        try:
-            package = model_package(context)
-        except REPORTED_ERRORS as error:
-            self.report({'ERROR'}, str(error))
-            return {'CANCELLED'}
+        package = model_package(context)
         if context.mode != 'OBJECT':
             bpy.ops.object.mode_set(mode='OBJECT')
         obj = build_armature(package.skeleton, "MocapSkeleton", context.scene.collection,

@@ -236,17 +236,13 @@ def posed_motion(package, poses, fps, name):
     """A :class:`~mocap_core.motion.Motion` of the package's skeleton posed by ``poses (n, 4K)``.
 
     Joints outside the model's ``joint_names`` stay at identity; the root sits at
-    ``package.rest_root_position`` (m) in every frame. A CMU skeleton is written in the CMU
-    length unit (as its source files, and as ``read_bvh`` guesses for that hierarchy), any
-    other in metres.
+    ``package.rest_root_position`` (m) in every frame. Lengths are written in metres.
     """
-    from ..bvh import CMU_UNIT
     from ..motion import Motion
     from ..quat import identity
 
     skeleton = package.skeleton
     rest = np.asarray(package.rest_root_position, dtype=np.float64).reshape(1, 3)
-    unit = CMU_UNIT if skeleton.is_cmu() else None
-    base = Motion(skeleton, rest, identity((1, skeleton.n_joints)), fps, name=name, unit=unit)
+    base = Motion(skeleton, rest, identity((1, skeleton.n_joints)), fps, name=name)
     return base.with_pose_vectors(package.joint_names, poses,
                                   root_positions=np.repeat(rest, len(poses), axis=0))
