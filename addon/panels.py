@@ -1,8 +1,59 @@
 """The 3D Viewport sidebar tab "Mocap": Model, Source, Rig, Live, Bake."""
 
+import textwrap
+
 import bpy
 
+from ..mocap_core.devices.sources import WiiSource
 from . import runtime
+from .operators.devices import scanned_players
+from .properties import DEFAULT_METHOD
+
+#: Average width of a character of the interface font at a UI scale of 1, px (for wrapping).
+CHAR_WIDTH_PX = 7.0
+#: Characters per line when the region's width is unknown (background drawing).
+DEFAULT_LINE_CHARS = 48
+
+
+def line_chars(context):
+    """How many characters fit on a line of the context's region."""
+    region = getattr(context, "region", None)
+    if region is None or region.width <= 1:
+        return DEFAULT_LINE_CHARS
+    scale = context.preferences.system.ui_scale
+    return max(16, int(region.width / (CHAR_WIDTH_PX * scale)) - 2)
+
+
+def wrapped_lines(text, width):
+    """``text`` cut into lines of at most ``width`` characters; each line keeps its indentation
+    (the setup hints indent commands), blank lines are dropped."""
+    lines = []
+    for line in text.splitlines():
+        indent = line[:len(line) - len(line.lstrip())]
+        lines += textwrap.wrap(line.strip(), width=max(width, len(indent) + 8),
+                               initial_indent=indent, subsequent_indent=indent + "  ",
+                               break_on_hyphens=False)
+    return lines
+
+
+def draw_message(layout, context, text, icon='INFO'):
+    """``text`` as wrapped labels in a box, the first one with ``icon``."""
+    box = layout.box()
+    column = box.column(align=True)
+    for index, line in enumerate(wrapped_lines(text, line_chars(context))):
+        column.label(text=line, icon=icon if index == 0 else 'BLANK1')
+
+
+def live_wii_source():
+    """The running live session's WiiSource, or None."""
+    session = runtime.state.live
+    source = None if session is None else session.source
+    return source if isinstance(source, WiiSource) else None
+
+
+def battery_text(battery):
+    """A battery fraction as text ("?" when unknown, i.e. negative)."""
+    return "battery ?" if battery < 0 else f"battery {battery:.0%}"
 
 
 class MocapPanel:
@@ -34,9 +85,14 @@ class VIEW3D_PT_mocap_model(MocapPanel, bpy.types.Panel):
         elif model.method == 'knn':
             column.prop(model, "n_neighbors")
         box.prop(model, "seed")
-        if model.training:
-            box.progress(factor=model.progress, text=model.status)
         box.operator("mocap.train_model", icon='PLAY')
+        box = layout.box()
+        box.label(text="Default Model", icon='ARMATURE_DATA')
+        box.label(text=f"{DEFAULT_METHOD} on the embedded CMU takes")
+        box.prop(model, "default_output")
+        box.operator("mocap.train_default_model", icon='PLAY')
+        if model.training:
+            layout.progress(factor=model.progress, text=model.status)
 
 
 class VIEW3D_PT_mocap_source(MocapPanel, bpy.types.Panel):
@@ -52,18 +108,75 @@ class VIEW3D_PT_mocap_source(MocapPanel, bpy.types.Panel):
             layout.prop(source, "bvh_file")
             layout.prop(source, "seed")
         else:
-            row = layout.row(align=True)
-            row.operator("mocap.devices_scan", icon='VIEWZOOM')
-            row.operator("mocap.devices_default_assignment", icon='LOOP_BACK')
-            layout.label(text=f"Remotes found: {source.remotes_found}")
-            for sensor in source.sensors:
-                row = layout.row(align=True)
-                row.label(text=sensor.name,
-                          icon='CHECKMARK' if sensor.connected and not sensor.stale else 'ERROR')
-                row.prop(sensor, "remote", text="")
-                row.prop(sensor, "accelerometer", text="")
-                battery = "?" if sensor.battery < 0 else f"{sensor.battery:.0%}"
-                row.label(text=f"{sensor.rate_hz:.0f} Hz  {battery}")
+            draw_wii(layout, context, source)
+
+
+def draw_wii(layout, context, source):
+    """The Wii Remotes part of the Source panel: scan, the remotes found, the sensor rows and
+    the live warnings."""
+    live_source = live_wii_source()
+    row = layout.row(align=True)
+    row.operator("mocap.devices_scan", icon='VIEWZOOM',
+                 text="Scanning..." if source.scanning else "Scan")
+    row.operator("mocap.devices_default_assignment", icon='LOOP_BACK')
+    draw_remotes(layout, source)
+    if source.scan_message and live_source is None:
+        draw_message(layout, context, source.scan_message,
+                     icon='ERROR' if not len(source.remotes) else 'INFO')
+    row = layout.row(align=True)
+    row.operator("mocap.assignment_load", icon='FILEBROWSER')
+    row.operator("mocap.assignment_save", icon='FILE_TICK')
+    if not len(source.sensors):
+        layout.label(text="Load a model to assign its sensors", icon='INFO')
+    players = scanned_players(source)
+    for sensor in source.sensors:
+        draw_sensor(layout, sensor, players, live_source is not None)
+    if live_source is not None:
+        for message in live_source.messages():
+            draw_message(layout, context, message, icon='ERROR')
+
+
+def draw_remotes(layout, source):
+    """A box listing the remotes found by the last Scan, two lines each."""
+    if not source.scanned:
+        return
+    box = layout.box()
+    box.label(text=f"Wii Remotes found: {len(source.remotes)}")
+    for remote in source.remotes:
+        column = box.column(align=True)
+        player = f"Player {remote.player}" if remote.player else "Not opened"
+        column.label(text=f"{player}: {remote.name or '(no serial)'}",
+                     icon='LINKED' if remote.connected else 'UNLINKED')
+        extension = "Nunchuk" if remote.extension == "nunchuk" else (remote.extension or "?")
+        low = " (low)" if remote.battery_low else ""
+        column.label(text=f"{remote.path}, {extension}, {battery_text(remote.battery)}{low}",
+                     icon='BLANK1')
+
+
+def draw_sensor(layout, sensor, players, live):
+    """One sensor's assignment row, and below it its serial pin (``players``: ``{serial:
+    player}`` of the last Scan) and, ``live``, its state."""
+    column = layout.column(align=True)
+    row = column.row(align=True)
+    if not live:
+        icon = 'DOT'
+    elif not sensor.connected:
+        icon = 'UNLINKED'
+    else:
+        icon = 'TIME' if sensor.stale else 'CHECKMARK'
+    row.label(text=sensor.name, icon=icon)
+    row.prop(sensor, "remote", text="")
+    row.prop(sensor, "accelerometer", text="")
+    details = []
+    if sensor.serial:
+        found = sensor.serial in players
+        details.append(sensor.serial if found else f"{sensor.serial} (not found)")
+    if live:
+        state = "stale" if sensor.stale else "fresh"
+        details.append((f"{state}, " if sensor.connected else "not connected, ")
+                       + f"{sensor.rate_hz:.0f} Hz, {battery_text(sensor.battery)}")
+    if details:
+        column.label(text="  ".join(details), icon='BLANK1')
 
 
 class VIEW3D_PT_mocap_rig(MocapPanel, bpy.types.Panel):

@@ -14,6 +14,9 @@ from ..mocap_core.modelfile import METHODS
 
 #: The methods a model can be trained with (static: Blender must keep the item strings alive).
 METHOD_ITEMS = [(name, name, f"Train a '{name}' model") for name in METHODS]
+#: The method of "Train Default Model" and the Method field's default: the first of the core's
+#: METHODS (the core names no default method yet).
+DEFAULT_METHOD = METHOD_ITEMS[0][0]
 
 
 class MocapModelSettings(bpy.types.PropertyGroup):
@@ -24,7 +27,8 @@ class MocapModelSettings(bpy.types.PropertyGroup):
     train_input: StringProperty(
         name="Training Data", subtype='FILE_PATH',
         description="A database file (.npz) or a folder of BVH takes to train from")
-    method: EnumProperty(name="Method", items=METHOD_ITEMS, description="Model to train")
+    method: EnumProperty(name="Method", items=METHOD_ITEMS, default=DEFAULT_METHOD,
+                         description="Model to train")
     n_components: IntProperty(name="Components", default=3, min=1, max=64,
                               description="Embedding dimension (lle, pca)")
     n_neighbors: IntProperty(name="Neighbours", default=12, min=1, max=500,
@@ -34,16 +38,47 @@ class MocapModelSettings(bpy.types.PropertyGroup):
     rbf_centers: IntProperty(name="RBF Centres", default=200, min=1, max=10000,
                              description="Centres of each cluster's RBF network")
     seed: IntProperty(name="Seed", default=0, min=0, description="Seed of the sensor simulation")
+    default_output: StringProperty(
+        name="Default Model File", subtype='FILE_PATH',
+        description="Where Train Default Model writes its model (empty: the add-on's folder in "
+                    "Blender's user data)")
     status: StringProperty(name="Status", description="What the last model operation did")
     progress: FloatProperty(name="Progress", default=0.0, min=0.0, max=1.0, subtype='FACTOR')
     training: BoolProperty(name="Training", default=False)
 
 
+class MocapRemoteInfo(bpy.types.PropertyGroup):
+    """One Wii Remote found by the last Scan (``name`` is its serial number)."""
+
+    player: IntProperty(name="Player", default=0, min=0, max=4,
+                        description="Player number (LED) it was given, 0 if it was not opened")
+    path: StringProperty(name="Path", description="HID device path")
+    extension: StringProperty(name="Extension",
+                              description="none, nunchuk, unknown, failed or initialising")
+    battery: FloatProperty(name="Battery", min=-1.0, max=1.0, default=-1.0, subtype='FACTOR',
+                           description="Fraction of full, -1 when unknown")
+    battery_low: BoolProperty(name="Battery Low")
+    connected: BoolProperty(name="Connected")
+
+
+def _scanned_serial(source_settings, player):
+    """The serial of the remote the last Scan gave ``player`` (1..4), "" if none."""
+    return next((remote.name for remote in source_settings.remotes if remote.player == player), "")
+
+
+def _pin_remote(self, context):
+    """A sensor row's remote changed: pin it to that player's serial if the last Scan saw one."""
+    self.serial = _scanned_serial(self.id_data.lowcost_mocap.source, self.remote)
+
+
 class MocapSensorStatus(bpy.types.PropertyGroup):
     """One sensor of the layout (``name``): which remote feeds it, and its state as last polled."""
 
-    remote: IntProperty(name="Remote", default=1, min=1, max=4,
+    remote: IntProperty(name="Remote", default=1, min=1, max=4, update=_pin_remote,
                         description="Player number (LED) of the Wii Remote feeding this sensor")
+    serial: StringProperty(
+        name="Serial", description="Serial number of the remote feeding this sensor, whatever "
+                                   "player number it gets (empty: by player number)")
     accelerometer: EnumProperty(name="Accelerometer", default='wiimote', items=[
         ('wiimote', "Remote", "The Wii Remote's own accelerometer"),
         ('nunchuk', "Nunchuk", "The accelerometer of the Nunchuk plugged into it"),
@@ -69,7 +104,13 @@ class MocapSourceSettings(bpy.types.PropertyGroup):
                              description="BVH take whose sensors are simulated")
     seed: IntProperty(name="Seed", default=0, min=0, description="Seed of the simulation")
     sensors: CollectionProperty(type=MocapSensorStatus)
-    remotes_found: IntProperty(name="Remotes Found", default=0, min=0)
+    remotes: CollectionProperty(type=MocapRemoteInfo)
+    scanned: BoolProperty(name="Scanned", description="A Scan has run")
+    scanning: BoolProperty(name="Scanning", description="A Scan is waiting for the remotes")
+    scan_message: StringProperty(name="Scan Message",
+                                 description="What the last Scan has to tell (setup hints)")
+    assignment_path: StringProperty(name="Assignment", subtype='FILE_PATH',
+                                    description="Sensor assignment file (.json)")
 
 
 class MocapBoneMapItem(bpy.types.PropertyGroup):
@@ -127,8 +168,8 @@ class MocapSettings(bpy.types.PropertyGroup):
 
 
 #: In registration order (groups before the groups that point to them).
-CLASSES = (MocapModelSettings, MocapSensorStatus, MocapSourceSettings, MocapBoneMapItem,
-           MocapRigSettings, MocapLiveSettings, MocapBakeSettings, MocapSettings)
+CLASSES = (MocapModelSettings, MocapRemoteInfo, MocapSensorStatus, MocapSourceSettings,
+           MocapBoneMapItem, MocapRigSettings, MocapLiveSettings, MocapBakeSettings, MocapSettings)
 
 
 def attach():

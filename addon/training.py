@@ -2,16 +2,24 @@
 
 :class:`TrainingJob` builds (or loads) a database, fits a model of the chosen method and writes
 the model file, all with the core (no bpy: a thread must never touch Blender data). The Train
-operator starts it and polls :meth:`TrainingJob.poll` from a timer.
+operators start it and poll :meth:`TrainingJob.poll` from a timer on the main thread; the job
+counts the takes read through ``build_database``'s ``progress`` callback, so the progress moves
+per take, not only per stage.
 """
 
 import inspect
+import os
 import threading
 from pathlib import Path
 
 from ..mocap_core.commands.evaluation import fit_package
 from ..mocap_core.database import build_database, load_database
 from ..mocap_core.modelfile import METHODS, save_model
+
+#: Share of the progress bar for reading the takes (building the database); fitting the model
+#: takes the rest. Measured on the embedded data (42 takes, 16,914 frames, lle, 2 cores):
+#: 5.6 s reading, 3.9 s fitting, saving a few ms.
+READ_SHARE = 0.6
 
 
 def method_params(method, candidates):
@@ -23,18 +31,27 @@ def method_params(method, candidates):
     return {k: v for k, v in candidates.items() if k in accepted and v is not None}
 
 
-class TrainingJob:
-    """Train ``method`` with ``params`` on ``input_path`` and save the model to ``output_path``.
+def _input_paths(inputs):
+    """``inputs`` (one path or several) as a list of Paths."""
+    if isinstance(inputs, (str, os.PathLike)):
+        return [Path(inputs)]
+    return [Path(path) for path in inputs]
 
-    ``input_path``: a database file (``.npz``) or a folder / BVH file(s) (then a database is
-    built with the sensor simulation seeded by ``seed``). ``stage`` names the current step;
-    ``error`` is the exception text if the job failed; ``package`` the trained ModelPackage.
+
+class TrainingJob:
+    """Train ``method`` with ``params`` on ``inputs`` and save the model to ``output_path``.
+
+    ``inputs``: a database file (``.npz``), or BVH files and folders (one path or a list; then a
+    database is built with the sensor simulation seeded by ``seed``). ``stage`` names the current
+    step; ``error`` is the exception text if the job failed; ``package`` the trained ModelPackage.
     """
 
     STAGES = ("reading data", "fitting the model", "saving", "done")
 
-    def __init__(self, input_path, method, params, output_path, seed=0):
-        self.input_path = Path(input_path)
+    def __init__(self, inputs, method, params, output_path, seed=0):
+        self.inputs = _input_paths(inputs)
+        if not self.inputs:
+            raise ValueError("no training data given")
         self.method = method
         self.params = dict(params)
         self.output_path = Path(output_path)
@@ -42,16 +59,37 @@ class TrainingJob:
         self.stage = self.STAGES[0]
         self.error = None
         self.package = None
+        self._takes = (0, 0, "")  # (takes read, takes in all, last take's file name)
         self._thread = threading.Thread(target=self._run, name="mocap-train", daemon=True)
+
+    @property
+    def source(self):
+        """What the model is trained on, for its metadata: the input, or the inputs' folder."""
+        if len(self.inputs) == 1:
+            return str(self.inputs[0])
+        return os.path.commonpath([str(path) for path in self.inputs])
 
     def start(self):
         """Start training in the background."""
         self._thread.start()
 
     def poll(self):
-        """``(finished, fraction done 0..1, stage)`` without blocking."""
+        """``(finished, fraction done 0..1, what is happening)`` without blocking.
+
+        While the takes are read the fraction grows per take up to :data:`READ_SHARE`; fitting
+        is at :data:`READ_SHARE`; saving and done are at 1.
+        """
+        stage = self.stage
         finished = not self._thread.is_alive() and (self.error is not None or self.package)
-        return bool(finished), self.STAGES.index(self.stage) / (len(self.STAGES) - 1), self.stage
+        if stage == self.STAGES[0]:
+            done, total, item = self._takes
+            fraction = READ_SHARE * done / total if total else 0.0
+            text = stage if not total else (f"{stage}: {done}/{total} takes"
+                                            + (f" ({item})" if item else ""))
+        else:
+            fraction = READ_SHARE if stage == self.STAGES[1] else 1.0
+            text = f"{stage} ({self.method})" if stage == self.STAGES[1] else stage
+        return bool(finished), fraction, text
 
     def join(self, timeout=None):
         """Wait for the job to end (tests and headless use)."""
@@ -61,8 +99,7 @@ class TrainingJob:
         try:
             database = self._database()
             self.stage = self.STAGES[1]
-            package = fit_package(self.method, database, source=str(self.input_path),
-                                  **self.params)
+            package = fit_package(self.method, database, source=self.source, **self.params)
             self.stage = self.STAGES[2]
             save_model(self.output_path, package)
             self.package = package
@@ -70,7 +107,13 @@ class TrainingJob:
         except Exception as error:  # reported in the interface, never raised in the thread
             self.error = f"{type(error).__name__}: {error}"
 
+    def _took(self, done, total, item):
+        """``build_database``'s progress callback (on the job's thread): one tuple assignment,
+        so :meth:`poll` always reads a consistent count."""
+        self._takes = (done, total, item)
+
     def _database(self):
-        if self.input_path.is_file() and self.input_path.suffix == ".npz":
-            return load_database(self.input_path)
-        return build_database([self.input_path], seed=self.seed, progress=False)
+        first = self.inputs[0]
+        if len(self.inputs) == 1 and first.is_file() and first.suffix == ".npz":
+            return load_database(first)
+        return build_database(self.inputs, seed=self.seed, progress=self._took)

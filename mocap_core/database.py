@@ -39,7 +39,7 @@ from .bvh import read_bvh
 from .cleaning import clean_outliers
 from .data import action_of, take_stem
 from .errors import DatabaseError, MocapError
-from .progress import Progress
+from .progress import progress_for
 from .quat import angle_between
 from .sensorfile import read_sensor_csv
 from .sensors import SensorLayout, simulate_readings
@@ -450,7 +450,9 @@ def build_database(inputs, fps=60.0, seed=0, layout=None, joint_names=None, prog
     ``fps``: frame rate of the database (Hz); ``seed``: take ``i`` is simulated with
     ``seed + i``; ``layout``: :class:`~.sensors.SensorLayout` (None: the default 8 sensors);
     ``joint_names``: joints of ``q`` (None: ``default_joint_set`` of the first take's skeleton);
-    ``progress``: draw a progress bar on stderr; ``strike_joint``: the fist joint used to align
+    ``progress``: True draws a progress bar on stderr, False nothing, a callable
+    ``progress(done, total, item)`` is called at the start (0 done) and after each take (``item``
+    the take's file name) instead; ``strike_joint``: the fist joint used to align
     real sensor recordings. Errors in an input file propagate naming the file; takes with a
     different hierarchy than the first raise :class:`DatabaseError` naming the file.
     """
@@ -459,7 +461,7 @@ def build_database(inputs, fps=60.0, seed=0, layout=None, joint_names=None, prog
     if not fps > 0:
         raise DatabaseError(f"fps must be positive, got {fps}")
     parts, takes_meta, skeleton = [], [], None
-    with Progress(len(files), "build-db", enabled=progress) as bar:
+    with progress_for(progress, len(files), "build-db") as bar:
         for index, path in enumerate(files):
             motion, dropped = read_take(path)
             if skeleton is None:

@@ -15,9 +15,9 @@ and the feature *window* of frame t concatenates the per-frame features of frame
 (causal). Before a take's first frame the window repeats that first frame, and every take starts
 its filter at rest on its first reading, so windows and filters never cross take boundaries.
 
-:meth:`FeatureExtractor.transform` is the offline, whole-array version; :meth:`FeatureExtractor.stream`
-gives a :class:`FeatureStream` whose ``step`` returns, frame by frame, exactly the same numbers
-(both run the same recursion). Numpy only.
+:meth:`FeatureExtractor.transform` is the offline, whole-array version;
+:meth:`FeatureExtractor.stream` gives a :class:`FeatureStream` whose ``step`` returns, frame by
+frame, exactly the same numbers (both run the same recursion). Numpy only.
 """
 
 import numpy as np
@@ -75,7 +75,8 @@ class FeatureExtractor:
         return self.window * (3 if self.raw_scale else 2) * n_channels
 
     def frame_features(self, c, takes=None):
-        """Per-frame features ``(n, 6 S or 9 S) float64`` of ``c (n, 3 S)`` g; the filter restarts per take.
+        """Per-frame features ``(n, 6 S or 9 S) float64`` of ``c (n, 3 S)`` g, filter restarted
+        at each take.
 
         ``takes (n,)`` int take ids (frames of one take contiguous), ``None`` for one take.
         """
@@ -132,7 +133,7 @@ class FilterState:
         self.last = None
 
     def step(self, c):
-        """Low-passed reading ``(C,) float64`` g of ``c (C,)`` g; ``self.last`` is the cleaned input."""
+        """Low-passed reading ``(C,) float64`` g of ``c (C,)`` g (``self.last``: cleaned input)."""
         x = np.asarray(c, dtype=np.float64)
         if self.last is None:
             self.last = np.zeros_like(x)
@@ -210,7 +211,7 @@ def _as_frames(c):
 
 
 def take_ranges(n, takes):
-    """``[(start, stop), ...]`` of the runs of equal take ids in ``takes (n,)`` (one run if None)."""
+    """``[(start, stop), ...]``: the runs of equal ids in ``takes (n,)`` (one run if None)."""
     if takes is None:
         return [(0, n)] if n else []
     takes = np.asarray(takes).reshape(-1)

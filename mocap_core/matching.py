@@ -5,7 +5,8 @@ the performance through the database with an online *lazy neighbourhood graph*: 
 database frames that continue the previous match are favoured over isolated look-alikes. Here:
 
 - every sensor frame becomes a causal feature window (:mod:`.features`: segment tilt from a
-  ~3 Hz low-pass, the scaled dynamic residual, the last ~0.1 s), projected by a PCA learned in
+  ~3 Hz low-pass, the scaled dynamic residual, the standardized reading; by default the current
+  frame only, ``window`` frames ``stride`` apart otherwise), projected by a PCA learned in
   ``fit`` to ``n_components`` numbers;
 - the state is a pool of up to ``n_candidates`` database frames. Each frame every candidate
   advances by one frame within its take (dropped at the take's end) and the ``n_fresh`` nearest
@@ -20,37 +21,45 @@ database frames that continue the previous match are favoured over isolated look
   ``smoothing_passes`` times in cascade (:class:`~mocap_core.neighbours.PoseFilter`).
 
 Everything is causal: the output of frame t uses sensor frames up to t only; the exponential
-filter adds ``passes * smoothing / (1 - smoothing)`` frames of lag (one pass of 0.7: 2.3 frames,
-39 ms at 60 Hz).
-Runtime needs numpy only (scipy's ``cKDTree`` speeds up the neighbour search when present,
-same results: :class:`~mocap_core.neighbours.NeighbourIndex`).
+filter adds ``passes * smoothing / (1 - smoothing)`` frames of lag (the default, three passes of
+0.5: 3 frames, 50 ms at 60 Hz; one pass of 0.7: 2.3 frames, 39 ms).
+The defaults were chosen on the validation takes (``scripts/tune_methods.py``).
+Runtime needs numpy only: the neighbour search is numpy brute force by default (on the 16.9k
+frames of every embedded take, 40 PCA dimensions, it measured 0.36 ms a frame against 0.85 ms with
+scipy's ``cKDTree``, which ``use_kdtree=True`` selects, same results:
+:class:`~mocap_core.neighbours.NeighbourIndex`).
 """
 
 import numpy as np
 
 from .features import FeatureExtractor, take_ranges
-from .model import standardization
-from .neighbours import NeighbourIndex, PoseFilter, blend_poses
-from .synthesis import Synthesizer, normalize_pose
+from .model import check_training_data, standardization
+from .neighbours import PoseFilter, StepSynthesizer, blend_poses, cached_index
+from .synthesis import normalize_pose
 
 
 class MotionMatchingModel:
     """Online motion matching against the database's feature windows.
 
     Feature parameters (see :class:`~mocap_core.features.FeatureExtractor`): ``fps`` (Hz),
-    ``cutoff_hz`` (Hz), ``dynamic_scale`` (per g), ``window`` (frames), ``stride`` (frames);
-    ``n_components``: PCA dimensions of a window (``None``: no projection).
+    ``cutoff_hz`` (Hz), ``dynamic_scale`` (per g), ``raw_scale`` (weight of the standardized
+    reading), ``window`` (frames), ``stride`` (frames); ``n_components``: PCA dimensions of a
+    window (``None``: no projection).
     Matching: ``n_candidates`` kept, ``n_fresh`` nearest neighbours added per frame,
     ``n_blend`` poses blended, ``decay`` (per frame) and ``horizon`` (frames) of the trajectory
     cost; ``smoothing`` in ``[0, 1)`` and ``smoothing_passes``: the synthesizer's default
     exponential filter (:class:`~mocap_core.neighbours.PoseFilter`).
+    Learned: ``c_mean_``, ``c_scale_`` (C,) g; ``feature_mean_`` (D,) and ``projection_``
+    (D, d) of the PCA; ``features_ (n, d) float32`` projected database windows; ``q_ (n, 4K)
+    float32`` unit poses; ``next_ (n,)`` following frame in the take (-1 at its end);
+    ``take_start_ (n,)`` first frame of the take; ``n_channels_``; ``n_outputs_``.
     """
 
     method = "match"
 
     def __init__(self, fps=60.0, cutoff_hz=3.0, dynamic_scale=1.0, raw_scale=1.0, window=1,
-                 stride=2, n_components=40, n_candidates=30, n_fresh=20, n_blend=20, decay=0.5,
-                 horizon=2, smoothing=0.5, smoothing_passes=3):
+                 stride=2, n_components=40, n_candidates=30, n_fresh=20, n_blend=15, decay=0.5,
+                 horizon=4, lead=3, smoothing=0.5, smoothing_passes=3):
         self.fps = fps
         self.cutoff_hz = cutoff_hz
         self.dynamic_scale = dynamic_scale
@@ -63,6 +72,7 @@ class MotionMatchingModel:
         self.n_blend = n_blend
         self.decay = decay
         self.horizon = horizon
+        self.lead = lead
         self.smoothing = smoothing
         self.smoothing_passes = smoothing_passes
 
@@ -70,7 +80,7 @@ class MotionMatchingModel:
         """Constructor parameters as a dict (JSON-ready)."""
         return {name: getattr(self, name) for name in (
             "fps", "cutoff_hz", "dynamic_scale", "raw_scale", "window", "stride", "n_components",
-            "n_candidates", "n_fresh", "n_blend", "decay", "horizon", "smoothing",
+            "n_candidates", "n_fresh", "n_blend", "decay", "horizon", "lead", "smoothing",
             "smoothing_passes")}
 
     def extractor(self):
@@ -86,18 +96,14 @@ class MotionMatchingModel:
         ``takes (n,)`` int take ids (frames of a take contiguous and in time order; ``None``:
         one take): feature windows and candidate advances stay inside a take.
         """
-        c = np.asarray(c, dtype=np.float32)
-        q = np.asarray(q, dtype=np.float64)
-        if c.ndim != 2 or q.ndim != 2 or len(c) != len(q) or q.shape[1] % 4:
-            raise ValueError(f"expected c (n, C) and q (n, 4K) with the same n, got {c.shape} "
-                             f"and {q.shape}")
+        c, q = check_training_data(c, q)
         self.c_mean_, self.c_scale_ = standardization(c)
         windows = self.extractor().transform(c, takes)
         self.feature_mean_ = windows.mean(axis=0)
         self.projection_ = _pca_projection(windows - self.feature_mean_, self.n_components)
         self.features_ = ((windows - self.feature_mean_) @ self.projection_).astype(np.float32)
         self.q_ = normalize_pose(q).astype(np.float32)
-        self.next_, self.take_start_ = _take_links(len(c), takes)
+        self.next_, self.take_start_, self.take_end_ = _take_links(len(c), takes)
         self.n_channels_ = c.shape[1]
         self.n_outputs_ = q.shape[1]
         self._index = None
@@ -112,22 +118,18 @@ class MotionMatchingModel:
             out[start:stop] = self.synthesizer(smoothing=0.0).run(c[start:stop])
         return out
 
-    def synthesizer(self, smoothing=None, use_kdtree=True):
+    def synthesizer(self, smoothing=None, use_kdtree=False):
         """A :class:`MatchingSynthesizer`; ``smoothing`` ``None`` takes the model's default."""
         return MatchingSynthesizer(self, smoothing=smoothing, use_kdtree=use_kdtree)
 
-    def neighbour_index(self, use_kdtree=True):
+    def neighbour_index(self, use_kdtree=False):
         """The (cached) :class:`~mocap_core.neighbours.NeighbourIndex` of the database windows."""
-        cache = getattr(self, "_index", None)
-        if cache is None or (cache.backend == "kdtree") != use_kdtree:
-            cache = NeighbourIndex(self.features_, use_kdtree=use_kdtree)
-            self._index = cache
-        return cache
+        return cached_index(self, self.features_, use_kdtree)
 
     def to_arrays(self):
         """The learned state as plain numeric arrays (for the model file)."""
-        return {"features": self.features_, "q": self.q_, "next": self.next_,
-                "take_start": self.take_start_, "feature_mean": self.feature_mean_,
+        return {"features": self.features_, "q": self.q_,
+                "take_start": self.take_start_.astype(np.int32), "feature_mean": self.feature_mean_,
                 "projection": self.projection_, "c_mean": self.c_mean_, "c_scale": self.c_scale_}
 
     @classmethod
@@ -136,28 +138,37 @@ class MotionMatchingModel:
         model = cls(**params)
         model.features_ = np.asarray(arrays["features"], dtype=np.float32)
         model.q_ = np.asarray(arrays["q"], dtype=np.float32)
-        model.next_ = np.asarray(arrays["next"], dtype=np.int64)
         model.take_start_ = np.asarray(arrays["take_start"], dtype=np.int64)
+        model.next_, _, model.take_end_ = _take_links(len(model.take_start_), model.take_start_)
         model.feature_mean_ = np.asarray(arrays["feature_mean"], dtype=np.float64)
         model.projection_ = np.asarray(arrays["projection"], dtype=np.float64)
         model.c_mean_ = np.asarray(arrays["c_mean"], dtype=np.float64)
         model.c_scale_ = np.asarray(arrays["c_scale"], dtype=np.float64)
         model.n_channels_ = len(model.c_mean_)
         model.n_outputs_ = model.q_.shape[1]
+        n, d = model.features_.shape
+        if (model.q_.shape[0] != n or model.take_start_.shape != (n,)
+                or model.projection_.shape[1] != d
+                or model.feature_mean_.shape != (model.projection_.shape[0],)
+                or model.c_scale_.shape != model.c_mean_.shape):
+            raise ValueError(f"inconsistent arrays: features {model.features_.shape}, q "
+                             f"{model.q_.shape}, take_start {model.take_start_.shape}, projection "
+                             f"{model.projection_.shape}, c_mean {model.c_mean_.shape}")
         model._index = None
         return model
 
 
-class MatchingSynthesizer(Synthesizer):
+class MatchingSynthesizer(StepSynthesizer):
     """The online matcher of a :class:`MotionMatchingModel` (see the module docstring).
 
     ``smoothing``: exponential filter weight of the previous output in ``[0, 1)`` (``None``: the
-    model's); ``use_kdtree``: scipy's kd-tree for the neighbour search if importable.
+    model's); ``use_kdtree``: scipy's kd-tree for the neighbour search if importable (same
+    results; numpy brute force otherwise).
     After each ``step``, ``candidates`` ``(m,) int64`` holds the pool (cheapest first) and
     ``costs`` ``(m,)`` their trajectory costs.
     """
 
-    def __init__(self, model, smoothing=None, use_kdtree=True):
+    def __init__(self, model, smoothing=None, use_kdtree=False):
         smoothing = model.smoothing if smoothing is None else smoothing
         self.filter = PoseFilter(smoothing, model.smoothing_passes)
         self._index = model.neighbour_index(use_kdtree)
@@ -176,25 +187,11 @@ class MatchingSynthesizer(Synthesizer):
 
     def step(self, c):
         """One sensor frame ``c (C,) g`` -> pose ``(4K,) float64`` unit quaternions."""
-        c = np.asarray(c)
-        if c.shape != (self.model.n_channels_,):
-            raise ValueError(f"expected one sensor frame ({self.model.n_channels_},), "
-                             f"got {c.shape}")
+        c = self.check_frame(c)
         z = (self._features.step(c) - self.model.feature_mean_) @ self.model.projection_
         self._remember(z)
         self._update_pool(z)
         return self._finish(self.filter(self._blend()))
-
-    def run(self, frames):
-        """Sensor frames ``(n, C)`` -> poses ``(n, 4K)``: exactly ``step`` in a loop."""
-        frames = np.asarray(frames)
-        if frames.ndim != 2 or frames.shape[1] != self.model.n_channels_:
-            raise ValueError(f"expected sensor frames (n, {self.model.n_channels_}), "
-                             f"got {frames.shape}")
-        out = np.empty((len(frames), self.model.n_outputs_))
-        for i, frame in enumerate(frames):
-            out[i] = self.step(frame)
-        return out
 
     def _remember(self, z):
         """Shift the input window history (newest first) and add ``z``."""
@@ -223,10 +220,13 @@ class MatchingSynthesizer(Synthesizer):
         return np.sqrt(np.einsum("mhd,mhd->mh", diff, diff)) @ self._lag_weights[:n]
 
     def _blend(self):
-        """Blend of the ``n_blend`` cheapest candidates' poses, weights ``1 / cost``."""
-        best = self.candidates[:self.model.n_blend]
+        """Blend of the ``n_blend`` cheapest candidates' poses ``lead`` frames on (within their
+        takes), weights ``1 / cost``."""
+        model = self.model
+        best = self.candidates[:model.n_blend]
         weights = 1.0 / (self.costs[:len(best)] + 1e-9)
-        return blend_poses(self.model.q_[best].astype(np.float64), weights / weights.sum(),
+        shown = np.minimum(best + int(model.lead), model.take_end_[best])
+        return blend_poses(model.q_[shown].astype(np.float64), weights / weights.sum(),
                            reference=self._previous)
 
 
@@ -241,11 +241,13 @@ def _pca_projection(centered, n_components):
 
 
 def _take_links(n, takes):
-    """``next (n,) int64`` (the following frame of the same take, -1 at a take's end) and
-    ``take_start (n,) int64`` (the first frame of each frame's take)."""
+    """``next (n,) int64`` (the following frame of the same take, -1 at a take's end),
+    ``take_start`` and ``take_end (n,) int64`` (the first and last frame of each frame's take)."""
     following = np.arange(1, n + 1, dtype=np.int64)
     start = np.zeros(n, dtype=np.int64)
+    end = np.zeros(n, dtype=np.int64)
     for first, stop in take_ranges(n, takes):
         following[stop - 1] = -1
         start[first:stop] = first
-    return following, start
+        end[first:stop] = stop - 1
+    return following, start, end

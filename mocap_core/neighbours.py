@@ -1,15 +1,17 @@
-"""Exact nearest-neighbour search over database features, blending of database poses, and the
-causal exponential filter of the output poses.
+"""Shared parts of the neighbour-based methods (``wknn``, ``match``): exact nearest-neighbour
+search over database features, blending of database poses, the causal exponential filter of the
+output poses, and the base of their stateful synthesizers.
 
-Numpy only at runtime; scipy's ``cKDTree`` is used when importable and asked for, as a faster
-way to the same answer: both paths shortlist a few extra rows, then rank the shortlist by the
-same float64 distances (ties broken by row index), so they return identical neighbours unless
-more than ``SHORTLIST_EXTRA`` rows tie at the k-th distance.
+Numpy only at runtime; scipy's ``cKDTree`` is used when importable and asked for, as another
+way to the same answer (faster in few dimensions; in the 40 to 120 dimensions of the models
+here the numpy brute force measured faster): both paths shortlist a few extra rows, then rank
+the shortlist by the same float64 distances (ties broken by row index), so they return
+identical neighbours unless more than ``SHORTLIST_EXTRA`` rows tie at the k-th distance.
 """
 
 import numpy as np
 
-from .synthesis import align_pose, joint_quaternions
+from .synthesis import Synthesizer, align_pose, joint_quaternions
 
 #: Extra rows shortlisted beyond k before the exact float64 ranking.
 SHORTLIST_EXTRA = 4
@@ -27,7 +29,8 @@ class NeighbourIndex:
     def __init__(self, points, use_kdtree=True):
         self.points = np.ascontiguousarray(points, dtype=np.float64)
         if self.points.ndim != 2 or len(self.points) == 0:
-            raise ValueError(f"expected a non-empty (n, d) array of points, got {self.points.shape}")
+            raise ValueError(f"expected a non-empty (n, d) array of points, "
+                             f"got {self.points.shape}")
         self._points32 = self.points.astype(np.float32)
         self._sq_norms = np.einsum("ij,ij->i", self._points32, self._points32)
         self._tree = _kdtree(self.points) if use_kdtree else None
@@ -82,6 +85,24 @@ class NeighbourIndex:
         d = self.distances(x, shortlist)
         order = np.lexsort((shortlist, d))[:k]
         return shortlist[order], d[order]
+
+
+def cached_index(model, points, use_kdtree):
+    """The :class:`NeighbourIndex` of ``points`` kept on ``model`` (attribute ``_index``), built
+    again only when missing or of the other backend."""
+    cache = getattr(model, "_index", None)
+    if cache is None or (cache.backend == "kdtree") != (use_kdtree and _kdtree_available()):
+        cache = NeighbourIndex(points, use_kdtree=use_kdtree)
+        model._index = cache
+    return cache
+
+
+def _kdtree_available():
+    try:
+        import scipy.spatial  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 def _kdtree(points):
@@ -154,3 +175,29 @@ class PoseFilter:
                 x = (1.0 - self.smoothing) * align_pose(x, previous) + self.smoothing * previous
             self._stages[k] = x
         return x
+
+
+class StepSynthesizer(Synthesizer):
+    """Base of the stateful neighbour synthesizers: ``run`` is ``step`` in a loop (exactly).
+
+    Subclasses implement ``step(c (C,)) -> (4K,)`` and extend ``reset``.
+    """
+
+    def run(self, frames):
+        """Sensor frames ``(n, C)`` -> poses ``(n, 4K) float64``: ``step`` on each in turn."""
+        frames = np.asarray(frames)
+        if frames.ndim != 2 or frames.shape[1] != self.model.n_channels_:
+            raise ValueError(f"expected sensor frames (n, {self.model.n_channels_}), "
+                             f"got {frames.shape}")
+        out = np.empty((len(frames), self.model.n_outputs_))
+        for i, frame in enumerate(frames):
+            out[i] = self.step(frame)
+        return out
+
+    def check_frame(self, c):
+        """``c`` as one sensor frame ``(C,)``, or ValueError."""
+        c = np.asarray(c)
+        if c.shape != (self.model.n_channels_,):
+            raise ValueError(f"expected one sensor frame ({self.model.n_channels_},), "
+                             f"got {c.shape}")
+        return c

@@ -5,6 +5,9 @@ the ``with`` block) ends it. On a terminal the bar is redrawn in place (at most 
 when the stream is not a terminal (a pipe, a log file, a test) nothing is written until the end,
 then one final line ``<label>: <done>/<total> in <s> s``. ``enabled=False`` writes nothing at all.
 When the ``with`` block ends by an exception there is no final line (see :meth:`Progress.abort`).
+``callback(done, total, item)`` is told about every step (and the start, with 0 done), for callers
+that show progress themselves (the Blender add-on); :func:`progress_for` reads a function's
+``progress`` option (True, False or such a callable).
 """
 
 import sys
@@ -15,22 +18,32 @@ _REDRAW_INTERVAL_S = 0.1
 
 
 class Progress:
-    """Progress of ``total`` work items named ``label``, drawn on ``stream`` (default stderr)."""
+    """Progress of ``total`` work items named ``label``, drawn on ``stream`` (default stderr).
 
-    def __init__(self, total, label="", stream=None, enabled=True):
+    ``callback``: None, or ``callback(done, total, item)`` called now (0 done, item ``""``) and
+    after every :meth:`update`, on the caller's thread, whether or not the bar is drawn.
+    """
+
+    def __init__(self, total, label="", stream=None, enabled=True, callback=None):
         self.total = max(int(total), 0)
         self.label = label
         self.done = 0
         self.enabled = enabled
+        self.callback = callback
         self._stream = sys.stderr if stream is None else stream
         self._interactive = enabled and _is_terminal(self._stream)
         self._start = time.monotonic()
         self._last_draw = -_REDRAW_INTERVAL_S
         self._closed = False
+        if callback is not None:
+            callback(0, self.total, "")
 
     def update(self, n=1, item=""):
-        """Mark ``n`` more items done; ``item`` names the current one on a terminal."""
+        """Mark ``n`` more items done; ``item`` names the current one on a terminal and for the
+        callback."""
         self.done += int(n)
+        if self.callback is not None:
+            self.callback(self.done, self.total, item)
         now = time.monotonic()
         if self._interactive and (now - self._last_draw >= _REDRAW_INTERVAL_S
                                   or self.done >= self.total):
@@ -77,6 +90,14 @@ class Progress:
     def _write(self, text):
         self._stream.write(text)
         self._stream.flush()
+
+
+def progress_for(option, total, label):
+    """The :class:`Progress` of ``total`` items for a ``progress`` option: True draws the bar on
+    stderr, False shows nothing, a callable ``(done, total, item)`` is called instead of a bar."""
+    if callable(option):
+        return Progress(total, label, enabled=False, callback=option)
+    return Progress(total, label, enabled=bool(option))
 
 
 def _is_terminal(stream):

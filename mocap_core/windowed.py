@@ -13,8 +13,8 @@ import numpy as np
 
 from .features import WindowBuffer, window_rows
 from .model import check_frames, check_training_data, standardization
-from .neighbours import NeighbourIndex, PoseFilter, blend_poses
-from .synthesis import Synthesizer, normalize_pose
+from .neighbours import PoseFilter, StepSynthesizer, blend_poses, cached_index
+from .synthesis import normalize_pose
 
 #: Distance (standardized units) below which a neighbour counts as an exact match.
 MIN_DISTANCE = 1e-6
@@ -69,15 +69,13 @@ class WindowedKNNModel:
 
     def neighbour_index(self, use_kdtree=False):
         """The (cached) :class:`~mocap_core.neighbours.NeighbourIndex` of the database windows."""
-        cache = getattr(self, "_index", None)
-        if cache is None or (cache.backend == "kdtree") != use_kdtree:
-            cache = NeighbourIndex(self.windows_, use_kdtree=use_kdtree)
-            self._index = cache
-        return cache
+        return cached_index(self, self.windows_, use_kdtree)
 
     def standardize(self, c):
-        """Standardized sensor frames ``(..., C)`` float64 of ``c (..., C)`` g."""
-        return (np.asarray(c, dtype=np.float64) - self.c_mean_) / self.c_scale_
+        """Standardized sensor frames ``(..., C)`` float64 of ``c (..., C)`` g; a missing (NaN)
+        reading becomes the channel's mean (0)."""
+        x = (np.asarray(c, dtype=np.float64) - self.c_mean_) / self.c_scale_
+        return np.where(np.isfinite(x), x, 0.0)
 
     def to_arrays(self):
         """The learned state as plain numeric arrays."""
@@ -106,7 +104,7 @@ class WindowedKNNModel:
         return x[window_rows(len(x), takes, self.window, self.stride)].reshape(len(x), -1)
 
 
-class WindowedSynthesizer(Synthesizer):
+class WindowedSynthesizer(StepSynthesizer):
     """Streaming windowed kNN: ``step`` keeps the last frames and blends the k nearest poses.
 
     ``smoothing`` in ``[0, 1)``: the weight of the previous output in the model's
@@ -127,19 +125,12 @@ class WindowedSynthesizer(Synthesizer):
 
     def step(self, c):
         """One sensor frame ``c (C,) g`` -> pose ``(4K,) float64`` unit quaternions."""
-        c = check_frames(np.asarray(c).reshape(1, -1), self.model.n_channels_)[0]
+        c = self.check_frame(c)
         nearest, distances = self._index.query(self._window.push(self.model.standardize(c)),
                                                self.model.n_neighbors)
         pose = blend_poses(self.model.q_[nearest].astype(np.float64), _weights(distances))
         return self._finish(self.filter(pose))
 
-    def run(self, frames):
-        """Sensor frames ``(n, C)`` -> poses ``(n, 4K)``: exactly ``step`` in a loop."""
-        frames = check_frames(frames, self.model.n_channels_)
-        out = np.empty((len(frames), self.model.n_outputs_))
-        for i, frame in enumerate(frames):
-            out[i] = self.step(frame)
-        return out
 
 
 def _weights(distances):

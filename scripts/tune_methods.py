@@ -1,22 +1,30 @@
-"""Hyper-parameter search for the synthesis methods, on the VALIDATION takes only.
+"""Hyper-parameter search for the synthesis methods on validation takes (never the test takes).
 
-Trains every variant on the training takes of ``mocap_core/data/splits.json`` (database seed 0,
-the default layout) and synthesizes the validation takes from sensors simulated the way
-``evaluate`` does it (another seed, mounts perturbed by that seed), through each model's default
-online synthesizer (``model.synthesizer().run``, reset per take). Test takes are never read.
+Two protocols, both on the takes of ``mocap_core/data/splits.json`` outside its ``test`` part:
 
-Printed per variant: body joint-angle error (deg, mean geodesic error over all joints but the
-root, pooled over frames and seeds), jitter ratio (mean third difference of joint positions,
-synthesized / ground truth), output lag (the shift in frames, 0..8, at which the output best
-matches the truth: 0 = no added delay), and per-frame ``step`` cost (median / p99 ms).
+- default: train on the ``train`` takes (database seed 0, the default layout) and synthesize the
+  ``validation`` takes from sensors simulated the way ``evaluate`` does it (another seed, mounts
+  perturbed by that seed);
+- ``--folds K``: K-fold cross-validation over the train + validation takes (take i is in fold
+  ``i % K``): each fold's takes are synthesized by a model trained on all the others. Slower,
+  but every one of the 33 takes is held out once, so the figures are steadier than the five
+  short validation takes.
+
+Every model runs through its default online synthesizer (``model.synthesizer()``, a new one
+per take), frame by frame. Printed per variant: body joint-angle error (deg, mean geodesic error
+over all joints but the root, pooled over frames and seeds), jitter ratio (pooled mean third
+difference of joint positions, synthesized / ground truth), output lag (the shift in frames,
+0..8, at which the output best matches the truth: 0 = no delay), and per-frame ``step`` cost
+(median / p99 ms, on whatever else the machine is running).
 
 Usage::
 
-    python scripts/tune_methods.py [--grid quick|full] [--seeds 2001 2002] [--json out.json]
-        [--cache DIR] [--only LABEL_SUBSTRING]
+    python scripts/tune_methods.py [--grid quick|full] [--seeds 2001 2002 2003] [--folds K]
+        [--json out.json] [--cache DIR] [--only LABEL_SUBSTRING]
+    python scripts/tune_methods.py --benchmark [--cache DIR]
 
-``--cache`` keeps the training database (``train-db.npz``) between runs. ``--benchmark`` instead
-fits the chosen default on every embedded take and prints its per-frame cost.
+``--cache`` keeps the simulated training databases between runs. ``--benchmark`` fits the
+default ``match`` model on every embedded take and prints its per-frame cost.
 """
 
 import argparse
@@ -29,9 +37,11 @@ import numpy as np
 
 from mocap_core.baselines import MeanPoseModel, NearestNeighbourModel
 from mocap_core.database import Database, build_database
-from mocap_core.evaluation import (body_angle_error, jitter, joint_angle_error, load_test_takes,
-                                   pose_positions, root_column, split_take_paths)
+from mocap_core.evaluation import (body_angle_error, joint_angle_error, load_test_takes,
+                                   pose_positions, root_column, split_take_paths,
+                                   third_difference_norms)
 from mocap_core.matching import MotionMatchingModel
+from mocap_core.model import ManifoldModel
 from mocap_core.windowed import WindowedKNNModel
 
 MAX_LAG = 8
@@ -39,7 +49,8 @@ MAX_LAG = 8
 
 def variants(grid):
     """``[(label, model)]`` to compare: the baselines, then matching and windowed variants."""
-    out = [("mean", MeanPoseModel()), ("knn k=10", NearestNeighbourModel()),
+    out = [("mean", MeanPoseModel()), ("lle (paper)", ManifoldModel(embedding="lle")),
+           ("pca", ManifoldModel(embedding="pca")), ("knn k=10", NearestNeighbourModel()),
            ("wknn w=5", WindowedKNNModel()),
            ("wknn w=5 smoothing=0.7", WindowedKNNModel(smoothing=0.7)),
            ("wknn w=5 smoothing=0.5x3", WindowedKNNModel(smoothing=0.5, smoothing_passes=3)),
@@ -68,31 +79,50 @@ def variants(grid):
     return out
 
 
-def training_database(cache):
-    """The training takes' database (seed 0), from ``cache/train-db.npz`` if present."""
-    path = Path(cache) / "train-db.npz" if cache else None
+def cached_database(cache, name, paths):
+    """The database (seed 0) of the BVH ``paths``, kept as ``cache/<name>.npz`` if ``cache``."""
+    path = Path(cache) / f"{name}.npz" if cache else None
     if path is not None and path.is_file():
         return Database.load(path)
-    database = build_database(split_take_paths(("train",)), seed=0, progress=False)
+    database = build_database(paths, seed=0, progress=False)
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
         database.save(path)
     return database
 
 
-def validation_sets(database, seeds):
-    """``[(name, readings (n, C), truth (n, 4K))]`` of every validation take and seed."""
+def held_out_sets(database, paths, seeds):
+    """``[(take index, readings (n, C), truth (n, 4K))]``: each BVH take of ``paths`` simulated
+    with every seed as ``evaluate`` does; the index is the take's position in ``paths``."""
     sets = []
-    for take in load_test_takes(split_take_paths(("validation",))):
+    for index, take in enumerate(load_test_takes(paths)):
         truth = take.true_poses(database.joint_names, database.fps)
         for seed in seeds:
-            sets.append((f"{take.name}/{seed}", take.sensor_frames(database.layout,
-                                                                   database.fps, seed), truth))
+            sets.append((index, take.sensor_frames(database.layout, database.fps, seed), truth))
     return sets
 
 
+def validation_protocol(cache, seeds):
+    """``[(training database, held-out sets)]`` of the train / validation split."""
+    database = cached_database(cache, "train-db", split_take_paths(("train",)))
+    return [(database, held_out_sets(database, split_take_paths(("validation",)), seeds))]
+
+
+def fold_protocol(cache, seeds, folds):
+    """``[(training database, held-out sets)]`` per fold of the train + validation takes."""
+    paths = split_take_paths(("train", "validation"))
+    everything = cached_database(cache, "train-validation-db", paths)
+    sets = held_out_sets(everything, paths, seeds)
+    protocol = []
+    for fold in range(folds):
+        held = [i for i in range(len(paths)) if i % folds == fold]
+        kept = [i for i in range(len(paths)) if i % folds != fold]
+        protocol.append((everything.select_takes(kept), [s for s in sets if s[0] in held]))
+    return protocol
+
+
 def score(model, database, sets):
-    """Validation figures of a fitted ``model`` -> dict (see the module docstring)."""
+    """Raw figures of a fitted ``model`` on held-out ``sets`` (see :func:`held_out_sets`)."""
     root = root_column(database.skeleton, database.joint_names)
     errors, jitters, truth_jitters, step_ms = [], [], [], []
     lag_errors = np.zeros(MAX_LAG + 1)
@@ -104,52 +134,57 @@ def score(model, database, sets):
             out[i] = synthesizer.step(frame)
             step_ms.append(1e3 * (time.perf_counter() - start))
         errors.append(body_angle_error(joint_angle_error(out, truth), root))
-        jitters.append(jitter(pose_positions(database.skeleton, database.joint_names, out)))
-        truth_jitters.append(jitter(pose_positions(database.skeleton, database.joint_names,
-                                                   truth)))
+        jitters.append(third_difference_norms(
+            pose_positions(database.skeleton, database.joint_names, out)))
+        truth_jitters.append(third_difference_norms(
+            pose_positions(database.skeleton, database.joint_names, truth)))
         for lag in range(MAX_LAG + 1):
             lag_errors[lag] += body_angle_error(
                 joint_angle_error(out[lag:], truth[:len(truth) - lag]), root).sum()
-    frames = np.concatenate(errors)
-    return {"body_deg": float(frames.mean()),
-            "jitter_ratio": float(np.sum(jitters) / np.sum(truth_jitters)),
-            "lag_frames": int(np.argmin(lag_errors)),
-            "step_ms_median": float(np.median(step_ms)),
-            "step_ms_p99": float(np.percentile(step_ms, 99))}
+    return {"errors": errors, "jitters": jitters, "truth_jitters": truth_jitters,
+            "lag_errors": lag_errors, "step_ms": step_ms}
+
+
+def summary(parts):
+    """The figures of a variant from its :func:`score` parts over folds -> dict."""
+    def joined(key):
+        return np.concatenate([np.ravel(a) for part in parts for a in part[key]])
+
+    return {"body_deg": float(joined("errors").mean()),
+            "jitter_ratio": float(joined("jitters").mean() / joined("truth_jitters").mean()),
+            "lag_frames": int(np.argmin(sum(part["lag_errors"] for part in parts))),
+            "step_ms_median": float(np.median(joined("step_ms"))),
+            "step_ms_p99": float(np.percentile(joined("step_ms"), 99))}
 
 
 def benchmark(cache):
     """Fit the default ``match`` model on every embedded take; print per-frame step cost."""
     from mocap_core.data import default_takes
 
-    path = Path(cache) / "all-db.npz" if cache else None
-    if path is not None and path.is_file():
-        database = Database.load(path)
-    else:
-        database = build_database(default_takes(), seed=0, progress=False)
-        if path is not None:
-            database.save(path)
+    database = cached_database(cache, "all-db", default_takes())
     model = MotionMatchingModel().fit(database.c, database.q, database.take)
-    frames = validation_sets(database, [4242])
-    for use_kdtree in (True, False):
+    sets = held_out_sets(database, split_take_paths(("validation",)), [4242])
+    for use_kdtree in (False, True):
         synthesizer = model.synthesizer(use_kdtree=use_kdtree)
         times = []
-        for _, readings, _ in frames:
+        for _, readings, _ in sets:
             synthesizer.reset()
             for frame in readings:
                 start = time.perf_counter()
                 synthesizer.step(frame)
                 times.append(1e3 * (time.perf_counter() - start))
-        times = np.asarray(times[50:])
-        print(f"match on {database.n_frames} frames ({database.n_takes} takes), "
-              f"backend {synthesizer._index.backend}: step median {np.median(times):.3f} ms, "
-              f"p99 {np.percentile(times, 99):.3f} ms over {len(times)} frames")
+        times = np.asarray(times)
+        print(f"match on {database.n_frames} frames ({database.n_takes} takes), search "
+              f"{model.neighbour_index(use_kdtree).backend}: step median {np.median(times):.3f} "
+              f"ms, p99 {np.percentile(times, 99):.3f} ms over {len(times)} frames")
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--grid", choices=("quick", "full"), default="quick")
-    parser.add_argument("--seeds", type=int, nargs="+", default=[2001])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[2001, 2002, 2003])
+    parser.add_argument("--folds", type=int, default=0,
+                        help="cross-validate over the train + validation takes in this many folds")
     parser.add_argument("--json", help="write the table as JSON here")
     parser.add_argument("--cache", help="folder to keep the training database in")
     parser.add_argument("--only", help="run only variants whose label contains this")
@@ -159,19 +194,20 @@ def main(argv=None):
     if args.benchmark:
         benchmark(args.cache)
         return 0
-    database = training_database(args.cache)
-    sets = validation_sets(database, args.seeds)
-    print(f"train: {database.n_frames} frames, {database.n_takes} takes; validation: "
-          f"{sum(len(s[1]) for s in sets)} frames ({len(sets)} take-seeds)", flush=True)
+    protocol = (fold_protocol(args.cache, args.seeds, args.folds) if args.folds
+                else validation_protocol(args.cache, args.seeds))
+    print(f"{len(protocol)} training set(s) of {protocol[0][0].n_frames} frames; held out: "
+          f"{sum(len(s[1]) for _, sets in protocol for s in sets)} frames", flush=True)
     rows = []
     print(f"{'variant':34s} {'body deg':>8s} {'jitter x':>8s} {'lag':>4s} {'ms med':>7s} "
           f"{'ms p99':>7s}")
     for label, model in variants(args.grid):
         if args.only and args.only not in label:
             continue
-        model.fit(database.c, database.q, database.take)
+        parts = [score(model.fit(database.c, database.q, database.take), database, sets)
+                 for database, sets in protocol]
         row = {"variant": label, "method": model.method, "params": model.get_params(),
-               **score(model, database, sets)}
+               **summary(parts)}
         rows.append(row)
         print(f"{label:34s} {row['body_deg']:8.2f} {row['jitter_ratio']:8.2f} "
               f"{row['lag_frames']:4d} {row['step_ms_median']:7.3f} {row['step_ms_p99']:7.3f}",

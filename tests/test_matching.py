@@ -111,12 +111,13 @@ def test_model_arrays_round_trip_through_npz(model, database):
     frames = c[:120]
     np.testing.assert_array_equal(loaded.synthesizer().run(frames), model.synthesizer().run(frames))
     assert loaded.get_params() == model.get_params()
+    np.testing.assert_array_equal(loaded.next_, model.next_)
 
 
 def test_wrong_frame_shape_is_refused(model):
     with pytest.raises(ValueError, match="sensor frame"):
         model.synthesizer().step(np.zeros(23))
-    with pytest.raises(ValueError, match="same n"):
+    with pytest.raises(ValueError, match="expected c"):
         MotionMatchingModel().fit(np.zeros((5, 24)), np.zeros((4, 8)))
 
 
@@ -156,3 +157,29 @@ def test_real_database_take_played_back_follows_its_own_frames():
         followed.append(synthesizer.candidates[0])
     assert angle_deg(np.asarray(out), db.q[frames]).max() < 0.01
     np.testing.assert_array_equal(followed, np.arange(len(db.c))[frames])
+
+
+def test_pose_filter_delays_a_steady_rotation_by_its_lag():
+    from mocap_core.neighbours import PoseFilter
+
+    omega = np.radians(0.5)  # rad per frame about z
+    angles = omega * np.arange(200)
+    poses = np.stack([np.cos(angles / 2), 0 * angles, 0 * angles, np.sin(angles / 2)], axis=1)
+    pose_filter = PoseFilter(smoothing=0.5, passes=3)
+    assert pose_filter.lag_frames() == pytest.approx(3.0)
+    out = np.array([pose_filter(p) for p in poses])
+    out /= np.linalg.norm(out, axis=1, keepdims=True)
+    lag = angle_deg(out[150:], poses[150:]) / np.degrees(omega)
+    np.testing.assert_allclose(lag, 3.0, atol=0.01)
+    np.testing.assert_array_equal(PoseFilter(0.0)(poses[7]), poses[7])
+    with pytest.raises(ValueError, match="passes"):
+        PoseFilter(0.5, passes=0)
+
+
+def test_missing_readings_keep_the_output_finite(model, database):
+    c, _, _ = database
+    frames = c[:20].copy()
+    frames[:5, 3:9] = np.nan
+    out = model.synthesizer().run(frames)
+    assert np.all(np.isfinite(out))
+    np.testing.assert_allclose(np.linalg.norm(out.reshape(20, -1, 4), axis=2), 1.0)

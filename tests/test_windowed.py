@@ -66,3 +66,12 @@ def test_round_trip_through_npz(model, database):
     np.testing.assert_array_equal(loaded.predict(c[:60]), model.predict(c[:60]))
     with pytest.raises(ValueError, match="windows"):
         WindowedKNNModel.from_arrays(model.to_arrays(), {**model.get_params(), "window": 3})
+
+
+def test_missing_readings_count_as_the_channel_mean(model, database):
+    c, _, _ = database
+    frames = c[:10].copy()
+    frames[:3, :6] = np.nan  # two sensors not heard from yet
+    out = model.synthesizer().run(frames)
+    assert np.all(np.isfinite(out))
+    np.testing.assert_allclose(np.linalg.norm(out.reshape(10, -1, 4), axis=2), 1.0)

@@ -125,12 +125,13 @@ def open_source(source_settings, package):
 
 
 def sensor_assignment(source_settings):
-    """The Source panel's remote/accelerometer per sensor as a SensorAssignment."""
+    """The Source panel's remote/accelerometer per sensor as a SensorAssignment: a row pinned to
+    a serial names the serial, else its player number. UserError without rows."""
     from ...mocap_core.devices.assignment import AssignmentEntry, SensorAssignment
 
     if not len(source_settings.sensors):
         raise UserError("no sensors to assign: load a model, then Scan (Source panel)")
-    return SensorAssignment(AssignmentEntry(row.name, row.remote, row.accelerometer)
+    return SensorAssignment(AssignmentEntry(row.name, row.serial or row.remote, row.accelerometer)
                             for row in source_settings.sensors)
 
 

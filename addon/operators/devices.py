@@ -1,32 +1,221 @@
-"""Device operators: look for Wii Remotes, reset the sensor-to-remote assignment."""
+"""Device operators: scan for Wii Remotes, assign their accelerometers to the model's sensors,
+save and load the assignment.
+
+A Scan opens every remote found on a short-lived reader (:class:`RemoteScan`) to learn its
+extension and battery, and waits for the handshakes from a timer (the interface stays
+responsive); while live from Wii Remotes it shows the live reader's remotes instead. Sensor rows
+are pinned to the serial number of the remote at their player number when the Scan saw one
+(:meth:`SensorAssignment.pinned`), so the assignment survives another connection order.
+"""
+
+import time
 
 import bpy
+from bpy.props import StringProperty
+from bpy_extras.io_utils import ExportHelper, ImportHelper
 
-from .common import model_package, reports_errors, settings, show_default_assignment
+from ...mocap_core.devices.assignment import SensorAssignment
+from ...mocap_core.devices.hid_transport import find_remotes, no_remotes_message
+from ...mocap_core.devices.reader import WiimoteReader
+from ...mocap_core.devices.sources import WiiSource
+from .. import runtime
+from .common import (UserError, absolute, model_package, redraw_sidebar, reports_errors,
+                     sensor_assignment, settings, show_default_assignment)
+
+#: How long a Scan waits for the remotes' handshakes (extension, battery), s.
+SCAN_TIMEOUT_S = 3.0
+#: How often the Scan operator checks the handshakes, s.
+SCAN_POLL_INTERVAL_S = 0.1
+
+
+class RemoteScan:
+    """Find the paired Wii Remotes and learn their extension and battery.
+
+    :meth:`start` enumerates once and opens every remote found on a new
+    :class:`~mocap_core.devices.reader.WiimoteReader` (``reader_options`` go to it; the hidapi
+    backend is :func:`~mocap_core.devices.hid_transport.load_backend`'s unless ``backend`` is
+    given); :attr:`finished` is True once every remote it opened finished its handshake or
+    dropped, or ``timeout_s`` s (by ``clock``) after the start; :meth:`stop` closes them.
+    """
+
+    def __init__(self, timeout_s=SCAN_TIMEOUT_S, clock=time.monotonic, **reader_options):
+        self.reader = WiimoteReader(**reader_options)
+        self.timeout_s = timeout_s
+        self.clock = clock
+        self.found = []
+        self._deadline = None
+
+    def start(self):
+        """Enumerate and open the remotes (returns at once); :class:`DeviceError` without
+        hidapi. Returns self."""
+        self._deadline = self.clock() + self.timeout_s
+        self.reader.start()
+        self.found = find_remotes(self.reader.last_enumeration)
+        if not self.found:
+            self.reader.stop()
+        return self
+
+    @property
+    def finished(self):
+        """True when there is nothing more to wait for."""
+        if not self.found or self.clock() >= self._deadline:
+            return True
+        return all(status.settled or not status.connected for status in self.reader.remotes())
+
+    def stop(self):
+        """Close the remotes; returns their :class:`RemoteStatus` list (slot order) as it was
+        just before."""
+        statuses = self.reader.remotes()
+        self.reader.stop()
+        return statuses
+
+    def message(self):
+        """What to tell the user: the setup hints when no remote was found, the errors of the
+        remotes that could not be opened, else ""."""
+        if not self.found:
+            hints = no_remotes_message(self.reader.last_enumeration)
+            return "\n".join(self.reader.errors + [hints])
+        return "\n".join(self.reader.errors)
+
+
+def show_remotes(source_settings, found, statuses, message):
+    """Fill the Source panel's remote list: one row per RemoteInfo ``found`` (enumeration), with
+    the extension, battery and player of its RemoteStatus in ``statuses`` (matched by serial,
+    else path); ``message`` (text, "" for none) for the panel."""
+    source_settings.remotes.clear()
+    by_serial = {status.serial: status for status in statuses}
+    by_path = {status.path: status for status in statuses}
+    for info in found:
+        status = by_serial.get(info.serial) if info.serial else by_path.get(info.display_path)
+        row = source_settings.remotes.add()
+        row.name = info.serial
+        row.path = info.display_path
+        if status is not None:
+            row.player = status.slot + 1
+            row.connected = status.connected
+            row.extension = status.extension
+            row.battery = -1.0 if status.battery is None else status.battery
+            row.battery_low = status.battery_low
+    source_settings.scan_message = message
+    source_settings.scanned = True
+
+
+def show_live_remotes(source_settings, source):
+    """Fill the remote list from a running WiiSource's reader (no second opening)."""
+    found = find_remotes(source.reader.last_enumeration)
+    show_remotes(source_settings, found, source.reader.remotes(), "\n".join(source.messages()))
+
+
+def scanned_players(source_settings):
+    """``{serial: player}`` of the remotes the last Scan opened."""
+    return {remote.name: remote.player for remote in source_settings.remotes
+            if remote.name and remote.player}
+
+
+def apply_assignment(source_settings, assignment):
+    """Set the sensor rows named by ``assignment``'s entries: a serial entry takes the player
+    number the last Scan gave that serial (its row keeps the serial either way); a player entry
+    is pinned to that player's serial when known. Every entry must name a row."""
+    rows = {row.name: row for row in source_settings.sensors}
+    players = scanned_players(source_settings)
+    for entry in assignment.entries:
+        row = rows[entry.sensor]
+        row.accelerometer = entry.accelerometer
+        if isinstance(entry.remote, str):
+            row.remote = players.get(entry.remote, row.remote)
+            row.serial = entry.remote
+        else:
+            row.remote = entry.remote
+
+
+def pin_to_serials(source_settings):
+    """Pin every sensor row to the serial of the remote at its player number (last Scan); a row
+    already pinned to a serial the Scan saw follows that remote to its new player number."""
+    serials_by_slot = {player - 1: serial for serial, player in
+                       scanned_players(source_settings).items()}
+    apply_assignment(source_settings, sensor_assignment(source_settings).pinned(serials_by_slot))
+
+
+def start_scan(context):
+    """Begin a Scan for the Source panel; returns the RemoteScan, or None when it is complete
+    already (live from Wii Remotes, or nothing found)."""
+    source_settings = settings(context).source
+    live = runtime.state.live
+    if live is not None and isinstance(live.source, WiiSource):
+        show_live_remotes(source_settings, live.source)
+        return None
+    if not len(source_settings.sensors) and settings(context).model.filepath:
+        show_default_assignment(source_settings, model_package(context).layout)
+    scan = RemoteScan().start()
+    if not scan.found:
+        show_remotes(source_settings, [], [], scan.message())
+        return None
+    source_settings.scanning = True
+    return scan
+
+
+def finish_scan(context, scan):
+    """Close the Scan's remotes, list them and pin the sensor rows to their serials."""
+    source_settings = settings(context).source
+    statuses = scan.stop()
+    show_remotes(source_settings, scan.found, statuses, scan.message())
+    source_settings.scanning = False
+    if len(source_settings.sensors):
+        pin_to_serials(source_settings)
+
+
+def scan_report(source_settings):
+    """``(report type, text)`` for the operator's report after a Scan."""
+    found = len(source_settings.remotes)
+    if not found:
+        return {'WARNING'}, source_settings.scan_message
+    text = f"found {found} Wii Remote(s)"
+    if source_settings.scan_message:
+        return {'WARNING'}, text + "\n" + source_settings.scan_message
+    return {'INFO'}, text
 
 
 class MOCAP_OT_devices_scan(bpy.types.Operator):
-    """Look for paired Wii Remotes (Bluetooth HID)"""
+    """Look for paired Wii Remotes (Bluetooth HID) and read their extension and battery"""
 
     bl_idname = "mocap.devices_scan"
     bl_label = "Scan"
 
+    _scan = None
+    _timer = None
+
+    @classmethod
+    def poll(cls, context):
+        return not settings(context).source.scanning
+
     @reports_errors
     def execute(self, context):
-        from ...mocap_core.devices.hid_transport import enumerate_hid, find_remotes, \
-            no_remotes_message
+        self._scan = start_scan(context)
+        if self._scan is None:
+            self.report(*scan_report(settings(context).source))
+            return {'FINISHED'}
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(SCAN_POLL_INTERVAL_S, window=context.window)
+        wm.modal_handler_add(self)
+        return {'RUNNING_MODAL'}
 
-        source = settings(context).source
-        entries = enumerate_hid()
-        if not len(source.sensors):
-            show_default_assignment(source, model_package(context).layout)
-        remotes = find_remotes(entries)
-        source.remotes_found = len(remotes)
-        if not remotes:
-            self.report({'WARNING'}, no_remotes_message(entries).splitlines()[0])
-        else:
-            self.report({'INFO'}, f"found {len(remotes)} Wii Remote(s)")
+    def modal(self, context, event):
+        if event.type != 'TIMER' or not self._scan.finished:
+            return {'PASS_THROUGH'}
+        self._end(context)
+        finish_scan(context, self._scan)
+        self.report(*scan_report(settings(context).source))
+        redraw_sidebar(context)
         return {'FINISHED'}
+
+    def cancel(self, context):
+        self._end(context)
+        self._scan.stop()
+        settings(context).source.scanning = False
+
+    def _end(self, context):
+        context.window_manager.event_timer_remove(self._timer)
+        self._timer = None
 
 
 class MOCAP_OT_devices_default_assignment(bpy.types.Operator):
@@ -41,4 +230,51 @@ class MOCAP_OT_devices_default_assignment(bpy.types.Operator):
         return {'FINISHED'}
 
 
-CLASSES = (MOCAP_OT_devices_scan, MOCAP_OT_devices_default_assignment)
+class MOCAP_OT_assignment_save(bpy.types.Operator, ExportHelper):
+    """Save which remote and accelerometer feeds each sensor (.json, pinned by serial when known)"""
+
+    bl_idname = "mocap.assignment_save"
+    bl_label = "Save Assignment"
+
+    filename_ext = ".json"
+    filter_glob: StringProperty(default="*.json", options={'HIDDEN'})
+
+    def invoke(self, context, event):
+        self.filepath = settings(context).source.assignment_path or "sensor_assignment.json"
+        return super().invoke(context, event)
+
+    @reports_errors
+    def execute(self, context):
+        source_settings = settings(context).source
+        assignment = sensor_assignment(source_settings)
+        assignment.sensor_index([row.name for row in source_settings.sensors])
+        path = absolute(self.filepath)
+        assignment.save(path)
+        source_settings.assignment_path = self.filepath
+        self.report({'INFO'}, f"saved the sensor assignment to {path}")
+        return {'FINISHED'}
+
+
+class MOCAP_OT_assignment_load(bpy.types.Operator, ImportHelper):
+    """Load a sensor assignment (.json) onto the model's sensors"""
+
+    bl_idname = "mocap.assignment_load"
+    bl_label = "Load Assignment"
+
+    filter_glob: StringProperty(default="*.json", options={'HIDDEN'})
+
+    @reports_errors
+    def execute(self, context):
+        source_settings = settings(context).source
+        names = [row.name for row in source_settings.sensors]
+        if not names:
+            raise UserError("no sensors to assign: load a model first (Model panel)")
+        path = absolute(self.filepath)
+        apply_assignment(source_settings, SensorAssignment.load(path, names))
+        source_settings.assignment_path = self.filepath
+        self.report({'INFO'}, f"loaded the sensor assignment {path}")
+        return {'FINISHED'}
+
+
+CLASSES = (MOCAP_OT_devices_scan, MOCAP_OT_devices_default_assignment, MOCAP_OT_assignment_save,
+           MOCAP_OT_assignment_load)

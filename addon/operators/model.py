@@ -1,22 +1,34 @@
-"""Model operators: load a model file, train one in the background."""
+"""Model operators: load a model file, train one in the background (from the panel's data and
+method, or the default method on the embedded CMU takes with one click)."""
+
+from pathlib import Path
 
 import bpy
 from bpy.props import StringProperty
 
+from ...mocap_core.data import default_takes
 from .. import runtime
+from ..properties import DEFAULT_METHOD
 from ..rig import BoneMap
 from ..training import TrainingJob, method_params
 from .common import (REPORTED_ERRORS, UserError, absolute, model_package, redraw_sidebar,
                      reports_errors, settings, show_bone_map, show_default_assignment)
 
-#: How often the Train operator polls its background job, s.
+#: How often the Train operators poll their background job, s.
 POLL_INTERVAL_S = 0.25
+#: File name of the default model in the add-on's user data folder.
+DEFAULT_MODEL_FILE = "default_model.npz"
+#: The add-on's top package (``bl_ext.<repository>.lowcost_mocap`` when installed as an
+#: extension): this module is ``<top>.addon.operators.model``.
+ADDON_PACKAGE = __package__.rsplit(".", 2)[0]
 
 
 def model_loaded(context, package):
-    """After a model is loaded: show its sensors, and fill the bone map if a rig is chosen."""
+    """After a model is loaded: show its sensors (the rows are kept when they are the model's
+    sensors already), and fill the bone map if a rig is chosen."""
     scene_settings = settings(context)
-    show_default_assignment(scene_settings.source, package.layout)
+    if [row.name for row in scene_settings.source.sensors] != list(package.layout.names):
+        show_default_assignment(scene_settings.source, package.layout)
     obj = scene_settings.rig.armature
     if obj is not None:
         bones = [bone.name for bone in obj.data.bones]
@@ -44,21 +56,58 @@ class MOCAP_OT_load_model(bpy.types.Operator):
         return {'FINISHED'}
 
 
-def start_training(context, output_path):
-    """Start a TrainingJob from the Model panel's settings, writing ``output_path``."""
+def panel_training_job(context, output_path):
+    """A TrainingJob from the Model panel's data, method and parameters, writing
+    ``output_path``."""
     model = settings(context).model
     if not model.train_input:
         raise UserError("choose the training data first (a database .npz or a BVH folder)")
     candidates = {"n_components": model.n_components, "n_neighbors": model.n_neighbors,
                   "n_clusters": model.n_clusters or None, "rbf_centers": model.rbf_centers}
-    job = TrainingJob(absolute(model.train_input), model.method,
-                      method_params(model.method, candidates), absolute(output_path),
-                      seed=model.seed)
+    return TrainingJob(absolute(model.train_input), model.method,
+                       method_params(model.method, candidates), absolute(output_path),
+                       seed=model.seed)
+
+
+def user_data_folder():
+    """The add-on's folder in Blender's user data (created): the extension's user folder when
+    installed as an extension, else ``<user datafiles>/lowcost_mocap``."""
+    if ADDON_PACKAGE.startswith("bl_ext."):
+        return Path(bpy.utils.extension_path_user(ADDON_PACKAGE, create=True))
+    return Path(bpy.utils.user_resource('DATAFILES', path=ADDON_PACKAGE.rpartition(".")[2],
+                                        create=True))
+
+
+def default_model_path(model_settings):
+    """Where Train Default Model writes: the panel's Default Model File, else
+    :data:`DEFAULT_MODEL_FILE` in :func:`user_data_folder`."""
+    if model_settings.default_output:
+        return absolute(model_settings.default_output)
+    return user_data_folder() / DEFAULT_MODEL_FILE
+
+
+def default_training_job(context):
+    """A TrainingJob of :data:`DEFAULT_METHOD` (its default parameters) on the embedded CMU
+    takes, writing :func:`default_model_path`."""
+    model = settings(context).model
+    return TrainingJob(default_takes(), DEFAULT_METHOD, {}, default_model_path(model),
+                       seed=model.seed)
+
+
+def start_training(context, output_path):
+    """Start a TrainingJob from the Model panel's settings, writing ``output_path``."""
+    return start_job(context, panel_training_job(context, output_path))
+
+
+def start_job(context, job):
+    """Start the TrainingJob ``job`` and show it in the Model panel."""
+    model = settings(context).model
+    job.output_path.parent.mkdir(parents=True, exist_ok=True)
     job.start()
     runtime.state.training = job
     model.training = True
     model.progress = 0.0
-    model.status = f"training: {job.stage}"
+    model.status = f"training: {job.poll()[2]}"
     return job
 
 
@@ -66,9 +115,9 @@ def poll_training(context):
     """Show the training job's progress; when it ends, load the new model. True when done."""
     job = runtime.state.training
     model = settings(context).model
-    finished, fraction, stage = job.poll()
+    finished, fraction, doing = job.poll()
     model.progress = fraction
-    model.status = f"training: {stage}"
+    model.status = f"training: {doing}"
     if finished:
         runtime.state.training = None
         model.training = False
@@ -81,14 +130,10 @@ def poll_training(context):
     return finished
 
 
-class MOCAP_OT_train_model(bpy.types.Operator):
-    """Train a model from a database or a folder of BVH takes, in the background"""
-
-    bl_idname = "mocap.train_model"
-    bl_label = "Train Model"
-
-    filepath: StringProperty(subtype='FILE_PATH', description="Model file to write")
-    filter_glob: StringProperty(default="*.npz", options={'HIDDEN'})
+class TrainingOperator:
+    """What both Train operators share: start a job (``job(context)``), poll it on a timer,
+    load the model when it is done. The job runs on its own thread; Blender data is only
+    touched here, on the main thread."""
 
     _timer = None
 
@@ -96,15 +141,9 @@ class MOCAP_OT_train_model(bpy.types.Operator):
     def poll(cls, context):
         return runtime.state.training is None
 
-    def invoke(self, context, event):
-        if not self.filepath:
-            self.filepath = "model.npz"
-        context.window_manager.fileselect_add(self)
-        return {'RUNNING_MODAL'}
-
     @reports_errors
     def execute(self, context):
-        start_training(context, self.filepath)
+        start_job(context, self.job(context))
         wm = context.window_manager
         self._timer = wm.event_timer_add(POLL_INTERVAL_S, window=context.window)
         wm.modal_handler_add(self)
@@ -121,4 +160,34 @@ class MOCAP_OT_train_model(bpy.types.Operator):
         return {'FINISHED'}
 
 
-CLASSES = (MOCAP_OT_load_model, MOCAP_OT_train_model)
+class MOCAP_OT_train_model(TrainingOperator, bpy.types.Operator):
+    """Train a model from a database or a folder of BVH takes, in the background"""
+
+    bl_idname = "mocap.train_model"
+    bl_label = "Train Model"
+
+    filepath: StringProperty(subtype='FILE_PATH', description="Model file to write")
+    filter_glob: StringProperty(default="*.npz", options={'HIDDEN'})
+
+    def invoke(self, context, event):
+        if not self.filepath:
+            self.filepath = "model.npz"
+        context.window_manager.fileselect_add(self)
+        return {'RUNNING_MODAL'}
+
+    def job(self, context):
+        return panel_training_job(context, self.filepath)
+
+
+class MOCAP_OT_train_default_model(TrainingOperator, bpy.types.Operator):
+    """Train the default method on the embedded CMU takes, save the model (Default Model File,
+    else the add-on's user data folder) and load it"""
+
+    bl_idname = "mocap.train_default_model"
+    bl_label = "Train Default Model"
+
+    def job(self, context):
+        return default_training_job(context)
+
+
+CLASSES = (MOCAP_OT_load_model, MOCAP_OT_train_model, MOCAP_OT_train_default_model)

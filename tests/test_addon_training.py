@@ -1,0 +1,162 @@
+"""Training in the background: build_database's progress callback, the TrainingJob's per-take
+progress on 2 short takes, the Train operators' polling and Train Default Model."""
+
+import io
+import shutil
+import time
+from types import SimpleNamespace
+
+import pytest
+
+from addon_support import remove_addon_temp_dir  # noqa: F401  (session fixture)
+from addon_support import empty_scene, import_addon, shortest_takes, temp_dir
+
+addon = import_addon()
+import bpy  # noqa: E402
+
+from lowcost_mocap.addon import panels, runtime  # noqa: E402
+from lowcost_mocap.addon.operators import model as model_operators  # noqa: E402
+from lowcost_mocap.addon.properties import DEFAULT_METHOD, METHOD_ITEMS  # noqa: E402
+from lowcost_mocap.addon.training import READ_SHARE, TrainingJob  # noqa: E402
+from lowcost_mocap.mocap_core.database import build_database  # noqa: E402
+from lowcost_mocap.mocap_core.modelfile import load_model  # noqa: E402
+from lowcost_mocap.mocap_core.progress import Progress, progress_for  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def two_takes():
+    """The 2 shortest embedded takes (about 65 frames each at 60 Hz)."""
+    return shortest_takes(2)
+
+
+def test_build_database_calls_the_progress_callback_per_take(two_takes, capsys):
+    calls = []
+    database = build_database(two_takes, progress=lambda *args: calls.append(args))
+    assert calls == [(0, 2, ""), (1, 2, two_takes[0].name), (2, 2, two_takes[1].name)]
+    assert database.take_names == [path.name.split(".")[0] for path in two_takes]
+    assert capsys.readouterr().err == ""  # a callback replaces the bar
+
+
+def test_progress_option_true_false_and_callable():
+    stream = io.StringIO()
+    with Progress(2, "build-db", stream=stream, callback=None) as bar:
+        bar.update(2)
+    assert stream.getvalue().startswith("build-db: 2/2 in ")  # the CLI's line, unchanged
+    assert progress_for(True, 3, "x").enabled and not progress_for(False, 3, "x").enabled
+    calls = []
+    bar = progress_for(lambda *args: calls.append(args), 3, "x")
+    bar.update(1, item="a")
+    bar.close()
+    assert not bar.enabled and calls == [(0, 3, ""), (1, 3, "a")]
+
+
+def watch(job, timeout=60.0):
+    """Poll ``job`` every 2 ms until it finishes -> the distinct ``poll()`` results, in order."""
+    seen = []
+    deadline = time.monotonic() + timeout
+    while True:
+        result = job.poll()
+        if not seen or seen[-1] != result:
+            seen.append(result)
+        if result[0]:
+            return seen
+        assert time.monotonic() < deadline, seen
+        time.sleep(0.002)
+
+
+def test_training_job_progress_moves_per_take_and_reaches_one(two_takes):
+    output = temp_dir() / "job-model.npz"
+    job = TrainingJob(two_takes, "knn", {}, output, seed=3)
+    job.start()
+    seen = watch(job)
+    fractions = [fraction for _, fraction, _ in seen]
+    assert fractions == sorted(fractions) and seen[-1] == (True, 1.0, "done")
+    assert (False, READ_SHARE / 2, f"reading data: 1/2 takes ({two_takes[0].name})") in seen
+    assert seen[0][:2] == (False, 0.0) and seen[0][2].startswith("reading data")
+    assert job.error is None
+    package = load_model(output)
+    assert package.method == "knn" and package.metadata["database_seed"] == 3
+    assert package.metadata["takes"] == [path.name.split(".")[0] for path in two_takes]
+    assert package.metadata["database"] == str(two_takes[0].parent)
+
+
+@pytest.fixture
+def registered():
+    empty_scene()
+    addon.register()
+    yield bpy.context.scene.lowcost_mocap
+    runtime.state.training = None
+    addon.unregister()
+    assert not any(cls.is_registered for cls in addon.CLASSES)
+
+
+def run_modal(operator_class, context):
+    """Drive a Train operator's modal() with TIMER events (2 ms apart) until it finishes ->
+    the Model panel's (progress, status) seen, in order, and the operator's reports."""
+    reports = []
+    operator = SimpleNamespace(report=lambda kind, text: reports.append((kind, text)))
+    operator._timer = context.window_manager.event_timer_add(1.0, window=context.window)
+    model = context.scene.lowcost_mocap.model
+    seen = [(model.progress, model.status)]
+    deadline = time.monotonic() + 60.0
+    while True:
+        finished = operator_class.modal(operator, context, SimpleNamespace(type='TIMER'))
+        if seen[-1] != (model.progress, model.status):
+            seen.append((model.progress, model.status))
+        if finished == {'FINISHED'}:
+            break
+        assert finished == {'PASS_THROUGH'} and time.monotonic() < deadline
+        time.sleep(0.002)
+    assert operator._timer is None
+    return seen, reports
+
+
+def test_train_operator_shows_per_take_progress_and_loads_the_model(registered, two_takes):
+    folder = temp_dir() / "two-takes"
+    folder.mkdir(exist_ok=True)
+    for path in two_takes:
+        shutil.copy(path, folder / path.name)
+    model = registered.model
+    model.train_input = str(folder)
+    model.method = 'knn'
+    output = temp_dir() / "panel-model.npz"
+    model_operators.start_training(bpy.context, str(output))
+    assert model.training and not model_operators.MOCAP_OT_train_model.poll(bpy.context)
+    seen, reports = run_modal(model_operators.MOCAP_OT_train_model, bpy.context)
+    progress = [fraction for fraction, _ in seen]
+    assert progress == sorted(progress) and progress[-1] == pytest.approx(1.0)
+    assert any(status.startswith("training: reading data: 1/2 takes") and
+               fraction == pytest.approx(READ_SHARE / 2) for fraction, status in seen)
+    assert not model.training and runtime.state.training is None
+    assert model.filepath == str(output) and model.status == "knn model, 21 joints, 8 sensors"
+    assert reports == [({'INFO'}, model.status)]
+    assert len(registered.source.sensors) == 8
+
+
+def test_train_default_model_trains_the_default_method_on_the_embedded_takes(
+        registered, two_takes, monkeypatch):
+    assert DEFAULT_METHOD == METHOD_ITEMS[0][0] and registered.model.method == DEFAULT_METHOD
+    default_path = model_operators.default_model_path(registered.model)
+    assert default_path.name == model_operators.DEFAULT_MODEL_FILE
+    assert default_path.parent.is_dir() and default_path.parent.name == "lowcost_mocap"
+
+    monkeypatch.setattr(model_operators, "default_takes", lambda: two_takes)  # tiny "embedded" data
+    output = temp_dir() / "default" / "model.npz"
+    registered.model.default_output = str(output)
+    job = model_operators.default_training_job(bpy.context)
+    assert job.inputs == two_takes and job.method == DEFAULT_METHOD and job.params == {}
+    model_operators.start_job(bpy.context, job)
+    drawn = []
+    recorder = SimpleNamespace(prop=lambda *a, **k: None, label=lambda **k: drawn.append(k),
+                               operator=lambda idname, **k: drawn.append(idname),
+                               progress=lambda **k: drawn.append(("progress", k["factor"])))
+    recorder.box = recorder.column = recorder.row = lambda *a, **k: recorder
+    panels.VIEW3D_PT_mocap_model.draw(SimpleNamespace(layout=recorder), bpy.context)
+    assert "mocap.train_default_model" in drawn and ("progress", 0.0) in drawn
+    assert {"text": f"{DEFAULT_METHOD} on the embedded CMU takes"} in drawn
+
+    seen, reports = run_modal(model_operators.MOCAP_OT_train_default_model, bpy.context)
+    assert seen[-1][0] == pytest.approx(1.0) and reports[0][0] == {'INFO'}
+    assert registered.model.filepath == str(output)
+    assert load_model(output).method == DEFAULT_METHOD
+    assert registered.model.status.startswith(f"{DEFAULT_METHOD} model, ")
