@@ -7,7 +7,7 @@ import bpy
 from ..mocap_core.devices.sources import WiiSource
 from . import runtime
 from .operators.devices import scanned_players
-from .properties import DEFAULT_METHOD
+from ..mocap_core.modelfile import DEFAULT_METHOD
 
 #: Average width of a character of the interface font at a UI scale of 1, px (for wrapping).
 CHAR_WIDTH_PX = 7.0

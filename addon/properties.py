@@ -9,14 +9,11 @@ import bpy
 from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty,
                        IntProperty, PointerProperty, StringProperty)
 
-from ..mocap_core.modelfile import METHODS
+from ..mocap_core.modelfile import DEFAULT_METHOD, METHODS
 
 
 #: The methods a model can be trained with (static: Blender must keep the item strings alive).
 METHOD_ITEMS = [(name, name, f"Train a '{name}' model") for name in METHODS]
-#: The method of "Train Default Model" and the Method field's default: the first of the core's
-#: METHODS (the core names no default method yet).
-DEFAULT_METHOD = METHOD_ITEMS[0][0]
 
 
 class MocapModelSettings(bpy.types.PropertyGroup):

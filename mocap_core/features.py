@@ -103,12 +103,6 @@ class FeatureExtractor:
         """A new streaming extractor (:class:`FeatureStream`) with this extractor's parameters."""
         return FeatureStream(self)
 
-    def get_params(self):
-        """Constructor parameters as a dict."""
-        return {"fps": self.fps, "cutoff_hz": self.cutoff_hz, "dynamic_scale": self.dynamic_scale,
-                "window": self.window, "stride": self.stride, "raw_scale": self.raw_scale,
-                "channel_mean": self.channel_mean, "channel_scale": self.channel_scale}
-
     def _features_of(self, c, g_lp):
         """Frame features of one reading ``c (3 S,)`` and its low-passed ``g_lp``."""
         g = g_lp.reshape(-1, 3)

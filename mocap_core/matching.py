@@ -16,17 +16,21 @@ database frames that continue the previous match are favoured over isolated look
   take's start). A candidate whose past follows the input's past wins over one that only matches
   now. The best ``n_candidates`` stay in the pool;
 - the output blends the poses of the ``n_blend`` cheapest candidates with weights ``1 / cost``
-  (quaternions hemisphere-aligned, renormalized), then a causal exponential filter
+  (quaternions hemisphere-aligned, renormalized), each taken ``lead`` frames further on in its
+  take (clamped at the take's end): the database knows how its motion continues, which makes
+  up for the filter's lag without using any future sensor frame; then a causal exponential filter
   ``y_t = (1 - smoothing) x_t + smoothing y_{t-1}`` (``smoothing = 1 - alpha``), applied
   ``smoothing_passes`` times in cascade (:class:`~mocap_core.neighbours.PoseFilter`).
 
 Everything is causal: the output of frame t uses sensor frames up to t only; the exponential
-filter adds ``passes * smoothing / (1 - smoothing)`` frames of lag (the default, three passes of
-0.5: 3 frames, 50 ms at 60 Hz; one pass of 0.7: 2.3 frames, 39 ms).
-The defaults were chosen on the validation takes (``scripts/tune_methods.py``).
-Runtime needs numpy only: the neighbour search is numpy brute force by default (on the 16.9k
-frames of every embedded take, 40 PCA dimensions, it measured 0.36 ms a frame against 0.85 ms with
-scipy's ``cKDTree``, which ``use_kdtree=True`` selects, same results:
+filter delays by ``passes * smoothing / (1 - smoothing)`` frames (the default, three passes of
+0.5: 3 frames, 50 ms at 60 Hz; one pass of 0.7: 2.3 frames, 39 ms), which ``lead`` (default 3
+frames) offsets: on the validation takes the output best matches the truth 1 frame after it
+(0 frames without filter and lead), in cross-validation 2 frames (1 without).
+The defaults were chosen on the validation takes and by cross-validation over the non-test
+takes (``scripts/tune_methods.py``). Runtime needs numpy only: the neighbour search is numpy
+brute force by default (on the 16.9k frames of every embedded take, 40 PCA dimensions, it
+measured faster than scipy's ``cKDTree``, which ``use_kdtree=True`` selects, same results:
 :class:`~mocap_core.neighbours.NeighbourIndex`).
 """
 
@@ -47,12 +51,14 @@ class MotionMatchingModel:
     window (``None``: no projection).
     Matching: ``n_candidates`` kept, ``n_fresh`` nearest neighbours added per frame,
     ``n_blend`` poses blended, ``decay`` (per frame) and ``horizon`` (frames) of the trajectory
-    cost; ``smoothing`` in ``[0, 1)`` and ``smoothing_passes``: the synthesizer's default
-    exponential filter (:class:`~mocap_core.neighbours.PoseFilter`).
+    cost, ``lead`` (frames) ahead in the database for the blended poses; ``smoothing`` in
+    ``[0, 1)`` and ``smoothing_passes``: the synthesizer's default exponential filter
+    (:class:`~mocap_core.neighbours.PoseFilter`).
     Learned: ``c_mean_``, ``c_scale_`` (C,) g; ``feature_mean_`` (D,) and ``projection_``
     (D, d) of the PCA; ``features_ (n, d) float32`` projected database windows; ``q_ (n, 4K)
     float32`` unit poses; ``next_ (n,)`` following frame in the take (-1 at its end);
-    ``take_start_ (n,)`` first frame of the take; ``n_channels_``; ``n_outputs_``.
+    ``take_start_``, ``take_end_ (n,)`` first and last frame of the take; ``n_channels_``;
+    ``n_outputs_``.
     """
 
     method = "match"

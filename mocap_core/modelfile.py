@@ -26,9 +26,11 @@ import numpy as np
 
 from .baselines import MeanPoseModel, NearestNeighbourModel
 from .errors import MocapError, ModelFileError
+from .matching import MotionMatchingModel
 from .model import ManifoldModel
 from .sensors import SensorLayout
 from .skeleton import Skeleton
+from .windowed import WindowedKNNModel
 
 FORMAT = "mocap-model"
 VERSION = 1
@@ -36,11 +38,17 @@ VERSION = 1
 #: Method name -> model class (``--method``). ``'lle'`` and ``'pca'`` are both
 #: :class:`ManifoldModel`, told apart by its ``embedding`` parameter (see :func:`create_model`).
 METHODS = {
+    "match": MotionMatchingModel,
     "lle": ManifoldModel,
     "pca": ManifoldModel,
     "knn": NearestNeighbourModel,
+    "wknn": WindowedKNNModel,
     "mean": MeanPoseModel,
 }
+
+#: The product's default method (CLI, add-on, demo): temporal motion matching on tilt-aware
+#: features, which beats the paper's model and every baseline on the validation takes (README).
+DEFAULT_METHOD = "match"
 
 _MODEL_PREFIX = "model/"
 _SKELETON_KEYS = ("skeleton/parents", "skeleton/offsets", "skeleton/end_site_joints",

@@ -26,7 +26,7 @@ class NeighbourIndex:
     identical results). ``backend`` says which one is in use (``"kdtree"`` or ``"numpy"``).
     """
 
-    def __init__(self, points, use_kdtree=True):
+    def __init__(self, points, use_kdtree=False):
         self.points = np.ascontiguousarray(points, dtype=np.float64)
         if self.points.ndim != 2 or len(self.points) == 0:
             raise ValueError(f"expected a non-empty (n, d) array of points, "
@@ -67,10 +67,8 @@ class NeighbourIndex:
                 _, shortlists = self._tree.query(block, k=m)
                 shortlists = shortlists.reshape(len(block), m)
             else:
-                scores = self._sq_norms[None, :] - 2.0 * (block.astype(np.float32)
-                                                          @ self._points32.T)
-                shortlists = np.argpartition(scores, m - 1, axis=1)[:, :m] if m < scores.shape[1] \
-                    else np.tile(np.arange(scores.shape[1]), (len(block), 1))
+                scores = self._sq_norms - 2.0 * (block.astype(np.float32) @ self._points32.T)
+                shortlists = _smallest(scores, m)
             for i, (x, shortlist) in enumerate(zip(block, shortlists)):
                 indices[start + i], distances[start + i] = self._rank(x, shortlist, k)
         return indices, distances
@@ -115,10 +113,12 @@ def _kdtree(points):
 
 
 def _smallest(scores, m):
-    """Indices of the ``m`` smallest entries of ``scores (n,)``, in no particular order."""
-    if m >= len(scores):
-        return np.arange(len(scores))
-    return np.argpartition(scores, m - 1)[:m]
+    """Indices ``(..., m)`` of the ``m`` smallest entries along the last axis of ``scores
+    (..., n)``, in no particular order."""
+    n = scores.shape[-1]
+    if m >= n:
+        return np.broadcast_to(np.arange(n), scores.shape)
+    return np.argpartition(scores, m - 1, axis=-1)[..., :m]
 
 
 def blend_poses(poses, weights, reference=None):

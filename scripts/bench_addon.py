@@ -27,7 +27,8 @@ from repo_package import import_repository_package
 def parse_args(argv):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--model", type=Path, default=None, help="model file to benchmark")
-    parser.add_argument("--method", default="lle", help="method to train without --model")
+    parser.add_argument("--method", default="match", help="method to train without --model "
+                        "(default match, the product default)")
     parser.add_argument("--takes", type=int, default=6, help="embedded takes to train on")
     parser.add_argument("--ticks", type=int, default=600, help="live ticks to time")
     parser.add_argument("--bake-frames", type=int, default=10_000, help="frames to bake")

@@ -60,22 +60,24 @@ def variants(grid):
     base = MotionMatchingModel().get_params()
     grid_points = {
         "smoothing": [0.0, 0.7],
-        "smoothing_passes": [1, 2],
+        "smoothing_passes": [1, 2, 4],
         "raw_scale": [0.0, 0.5, 2.0],
         "dynamic_scale": [0.5, 2.0],
         "cutoff_hz": [1.5, 6.0],
         "window": [2, 4],
         "n_components": [24, None],
-        "n_blend": [5, 10, 30],
-        "horizon": [1, 4, 12],
+        "n_blend": [5, 10, 20],
+        "horizon": [1, 12],
+        "lead": [0, 2, 4],
         "decay": [0.3, 0.8],
     }
     for name, values in grid_points.items():
         for value in values:
             out.append((f"match {name}={value}", MotionMatchingModel(**{**base, name: value})))
-    out.append(("match old (w=4 s=2 raw=0 h=12 d=0.8 k=5 s=0.7x1)", MotionMatchingModel(
+    out.append(("match first try (issue's recipe)", MotionMatchingModel(
         **{**base, "window": 4, "raw_scale": 0.0, "horizon": 12, "decay": 0.8, "n_fresh": 10,
-           "n_blend": 5, "n_components": 32, "smoothing": 0.7, "smoothing_passes": 1})))
+           "n_blend": 5, "n_components": 32, "lead": 0, "smoothing": 0.7,
+           "smoothing_passes": 1})))
     return out
 
 
@@ -196,8 +198,8 @@ def main(argv=None):
         return 0
     protocol = (fold_protocol(args.cache, args.seeds, args.folds) if args.folds
                 else validation_protocol(args.cache, args.seeds))
-    print(f"{len(protocol)} training set(s) of {protocol[0][0].n_frames} frames; held out: "
-          f"{sum(len(s[1]) for _, sets in protocol for s in sets)} frames", flush=True)
+    print(f"{len(protocol)} training set(s) (the first: {protocol[0][0].n_frames} frames); "
+          f"held out: {sum(len(s[1]) for _, sets in protocol for s in sets)} frames", flush=True)
     rows = []
     print(f"{'variant':34s} {'body deg':>8s} {'jitter x':>8s} {'lag':>4s} {'ms med':>7s} "
           f"{'ms p99':>7s}")

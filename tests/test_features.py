@@ -113,3 +113,15 @@ def test_simulated_sensors_of_a_still_pose_give_each_segments_tilt():
     expected = quat.rotate(quat.conjugate(quat.multiply(bones, mounts)), np.array([0, 1.0, 0]))
     angle = np.degrees(np.arccos(np.clip(np.sum(tilt[30:] * expected, axis=-1), -1, 1)))
     assert angle.max() < 2.0
+
+
+def test_raw_part_is_the_standardized_reading():
+    rng = np.random.default_rng(2)
+    c = rng.normal(size=(20, 6)) + np.array([0, 1, 0, 0, 1, 0])
+    mean, scale = c.mean(axis=0), c.std(axis=0)
+    extractor = FeatureExtractor(window=2, raw_scale=0.5, channel_mean=mean, channel_scale=scale)
+    features = extractor.transform(c)
+    assert features.shape == (20, extractor.n_features(6)) == (20, 2 * 18)
+    np.testing.assert_allclose(features[:, 12:18], 0.5 * (c - mean) / scale)
+    with pytest.raises(ValueError, match="channel_mean"):
+        FeatureExtractor(raw_scale=1.0)

@@ -35,15 +35,16 @@ def angle_deg(a, b):
 
 def test_take_played_back_is_matched_to_itself(model, database):
     c, q, _ = database
-    first = TAKE_FRAMES[0]
-    frames = slice(first, first + TAKE_FRAMES[1])
+    first, last = TAKE_FRAMES[0], TAKE_FRAMES[0] + TAKE_FRAMES[1] - 1
     synthesizer = model.synthesizer(smoothing=0.0)
     followed = []
-    for t, frame in enumerate(c[frames]):
-        pose = synthesizer.step(frame)
+    for t in range(first, last + 1):
+        pose = synthesizer.step(c[t])
         followed.append(synthesizer.candidates[0])
-        assert angle_deg(pose[None], q[frames][t:t + 1]).max() < 1e-3
-    np.testing.assert_array_equal(followed, np.arange(frames.start, frames.stop))
+        # the pose shown is the matched frame's, `lead` frames on within the take
+        shown = min(t + model.lead, last)
+        assert angle_deg(pose[None], q[shown:shown + 1]).max() < 1e-3
+    np.testing.assert_array_equal(followed, np.arange(first, last + 1))
 
 
 def test_candidates_advance_within_their_take_only(model):
@@ -133,6 +134,8 @@ def test_neighbour_index_is_exact():
         single, _ = index.query(queries[3], 7)
         np.testing.assert_array_equal(single, truth[3])
         assert np.all(np.diff(distances, axis=1) >= 0)
+        few, _ = NeighbourIndex(points[:3], use_kdtree=use_kdtree).query(points[1], 7)
+        assert sorted(few) == [0, 1, 2] and few[0] == 1
 
 
 def test_blend_of_one_pose_and_of_sign_flipped_copies():
@@ -148,7 +151,7 @@ def test_real_database_take_played_back_follows_its_own_frames():
 
     paths = [info.path for info in cmu_index() if info.clip_id in ("09_03", "02_03", "08_01")]
     db = build_database(paths, progress=False)
-    model = MotionMatchingModel().fit(db.c, db.q, db.take)
+    model = MotionMatchingModel(lead=0).fit(db.c, db.q, db.take)
     frames = db.take_slice(1)
     synthesizer = model.synthesizer(smoothing=0.0)
     out, followed = [], []

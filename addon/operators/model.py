@@ -8,7 +8,7 @@ from bpy.props import StringProperty
 
 from ...mocap_core.data import default_takes
 from .. import runtime
-from ..properties import DEFAULT_METHOD
+from ...mocap_core.modelfile import DEFAULT_METHOD
 from ..rig import BoneMap
 from ..training import TrainingJob, method_params
 from .common import (REPORTED_ERRORS, UserError, absolute, model_package, redraw_sidebar,

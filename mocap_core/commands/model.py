@@ -35,12 +35,14 @@ def register(subparsers):
 
 
 def _register_train(subparsers):
-    from ..modelfile import METHODS
+    from ..modelfile import DEFAULT_METHOD, METHODS
 
     parser = subparsers.add_parser(
         "train", help="fit a model on a motion database and write the model file",
         description="Fit a model (sensor frame -> pose) on every frame of a database and write "
-        "it as a model file. Methods: lle (the paper's model: LLE of the poses, Gaussian "
+        "it as a model file. Methods: match (the default: temporal motion matching on "
+        "tilt-aware sensor features), wknn (nearest neighbours on a window of recent sensor "
+        "frames), lle (the paper's model: LLE of the poses, Gaussian "
         "mixture clusters, one Gaussian RBF network per cluster), pca (the same with PCA, the "
         "paper's linear baseline), knn (nearest neighbours in sensor space), mean (the mean "
         "pose). Options that a method does not have are refused. Prints a summary.",
@@ -48,8 +50,8 @@ def _register_train(subparsers):
     parser.add_argument("database", type=Path, metavar="DB.npz", help="database file")
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="MODEL.npz",
                         help="model file to write")
-    parser.add_argument("--method", choices=sorted(METHODS), default="lle",
-                        help="model to fit (default lle)")
+    parser.add_argument("--method", choices=sorted(METHODS), default=DEFAULT_METHOD,
+                        help=f"model to fit (default {DEFAULT_METHOD})")
     parser.add_argument("--clusters", type=_positive_int, metavar="K",
                         help="lle/pca: number of clusters (default: chosen by BIC)")
     parser.add_argument("--components", type=_positive_int, metavar="D",
