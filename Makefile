@@ -23,7 +23,9 @@ $(VENV45)/.installed: pyproject.toml
 install: $(VENV)/.installed
 
 demo: $(VENV)/.installed
-	$(VENV)/bin/python -m mocap_core demo
+	$(VENV)/bin/python -m mocap_core demo --out out
+	$(VENV)/bin/python scripts/batch_synthesize.py --model out/demo_model.npz \
+		--sensors out/08_03_sensors.csv --create-armature --output out/demo.blend
 
 test-bpy50: $(VENV)/.installed
 	$(VENV)/bin/python -m pytest

@@ -12,7 +12,7 @@ import os
 import threading
 from pathlib import Path
 
-from ..mocap_core.commands.evaluation import fit_package
+from ..mocap_core.training import fit_package
 from ..mocap_core.database import build_database, load_database
 from ..mocap_core.modelfile import METHODS, save_model
 

@@ -27,7 +27,6 @@ seed, metadata).
 """
 
 import json
-import os
 import zipfile
 import zlib
 from dataclasses import dataclass, field, replace
@@ -39,6 +38,7 @@ from .bvh import read_bvh
 from .cleaning import clean_outliers
 from .data import action_of, take_stem
 from .errors import DatabaseError, MocapError
+from .fileio import replacing
 from .progress import progress_for
 from .quat import angle_between
 from .sensorfile import read_sensor_csv
@@ -183,15 +183,8 @@ class Database:
                 [self.skeleton.end_sites[j] for j in end_joints], dtype=np.float64
             ).reshape(len(end_joints), 3),
         }
-        partial = f"{os.fspath(path)}.part"
-        try:
-            with open(partial, "wb") as stream:
-                np.savez_compressed(stream, **arrays)
-            os.replace(partial, path)
-        except BaseException:
-            if os.path.exists(partial):
-                os.remove(partial)
-            raise
+        with replacing(path) as partial, open(partial, "wb") as stream:
+            np.savez_compressed(stream, **arrays)
 
     @classmethod
     def load(cls, path):

@@ -17,8 +17,6 @@ the file and the field.
 """
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,6 +24,7 @@ import numpy as np
 
 from .baselines import MeanPoseModel, NearestNeighbourModel
 from .errors import MocapError, ModelFileError
+from .fileio import replacing
 from .matching import MotionMatchingModel
 from .model import ManifoldModel
 from .sensors import SensorLayout
@@ -92,8 +91,8 @@ class ModelPackage:
 def save_model(path, package):
     """Write ``package`` to ``path`` (``.npz``, see the module docstring).
 
-    Written to a temporary file in the same folder and renamed over ``path`` at the end, so an
-    existing file is never left half-written.
+    Written to ``<path>.part`` and renamed over ``path`` at the end, so an existing file is
+    never left half-written.
     """
     path = Path(path)
     model = package.model
@@ -124,14 +123,8 @@ def save_model(path, package):
     }
     arrays.update({_MODEL_PREFIX + name: np.asarray(value)
                    for name, value in model.to_arrays().items()})
-    descriptor, temporary = tempfile.mkstemp(suffix=".npz.tmp", dir=path.parent or ".")
-    try:
-        with os.fdopen(descriptor, "wb") as stream:
-            np.savez(stream, **arrays)
-        os.replace(temporary, path)
-    except BaseException:
-        os.unlink(temporary)
-        raise
+    with replacing(path) as partial, open(partial, "wb") as stream:
+        np.savez(stream, **arrays)
 
 
 def load_model(path, layout=None):

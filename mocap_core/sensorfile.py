@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import SensorFileError
+from .fileio import replacing
 
 AXES = ("x", "y", "z")
 
@@ -260,14 +261,7 @@ def write_sensor_csv(path, times, frames, sensor_names, overwrite=False):
     path = os.fspath(path)
     if not overwrite and os.path.exists(path):
         raise FileExistsError(_exists_message(path))
-    partial = path + ".part"
-    writer = SensorCSVWriter(partial, sensor_names, overwrite=True)
-    try:
+    with replacing(path) as partial, SensorCSVWriter(partial, sensor_names,
+                                                      overwrite=True) as writer:
         for t, frame in zip(times.tolist(), frames):
             writer.write(t, frame)
-        writer.close()
-        os.replace(partial, path)
-    except BaseException:
-        writer.close()
-        os.remove(partial)
-        raise

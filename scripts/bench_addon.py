@@ -38,7 +38,7 @@ def parse_args(argv):
 def trained_package(args, folder):
     """The model package to benchmark, and the sensor CSV of a take it was not trained on."""
     from lowcost_mocap.mocap_core.data import cmu_index
-    from lowcost_mocap.mocap_core.commands.evaluation import fit_package
+    from lowcost_mocap.mocap_core.training import fit_package
     from lowcost_mocap.mocap_core.database import build_database, read_take
     from lowcost_mocap.mocap_core.modelfile import load_model, save_model
     from lowcost_mocap.mocap_core.sensorfile import write_sensor_csv

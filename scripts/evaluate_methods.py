@@ -14,7 +14,7 @@ training database is simulated with seed 0 (take i with seed i, the database's r
 takes are simulated with seeds 1001, 1002, 1003 through the sensor layout perturbed per seed.
 
 Writes to ``DIR`` (default ``evaluation/``): the training database ``database-<split>.npz``
-(reused when present with the same takes), one model file per method ``<method>-<split>.npz``,
+(rebuilt every run, a few seconds), one model file per method ``<method>-<split>.npz``,
 ``results-<split>.json`` (every report) and ``table-<split>.md``; prints the Markdown table.
 """
 
@@ -28,25 +28,18 @@ DATABASE_SEED = 0
 
 
 def training_database(path, parts):
-    """The training database of the split ``parts``: loaded from ``path`` if it holds exactly
-    those takes, else built from the embedded takes (seed :data:`DATABASE_SEED`) and saved."""
-    from mocap_core.data import take_stem
-    from mocap_core.database import build_database, load_database
+    """The training database of the split ``parts``, built from the embedded takes (seed
+    :data:`DATABASE_SEED`) and saved to ``path``."""
+    from mocap_core.database import build_database
     from mocap_core.evaluation import split_take_paths
 
-    paths = split_take_paths(parts)
-    wanted = sorted(take_stem(p.name) for p in paths)
-    if path.is_file():
-        database = load_database(path)
-        if sorted(database.take_names) == wanted and database.seed == DATABASE_SEED:
-            return database
-    database = build_database(paths, seed=DATABASE_SEED, progress=True)
+    database = build_database(split_take_paths(parts), seed=DATABASE_SEED, progress=True)
     database.save(path)
     return database
 
 
 def main(argv=None):
-    from mocap_core.commands.evaluation import fit_package
+    from mocap_core.training import fit_package
     from mocap_core.evaluation import (evaluate_packages, format_comparison, load_test_takes,
                                        markdown_table, simulation_seeds, split_take_paths)
     from mocap_core.modelfile import METHODS, save_model

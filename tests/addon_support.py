@@ -113,7 +113,7 @@ def small_model_files(method="knn"):
     model_path, csv_path = folder / "model.npz", folder / "take.csv"
     takes = shortest_takes(3)
     if not model_path.exists():
-        from lowcost_mocap.mocap_core.commands.evaluation import fit_package
+        from lowcost_mocap.mocap_core.training import fit_package
         from lowcost_mocap.mocap_core.database import build_database, read_take
         from lowcost_mocap.mocap_core.modelfile import save_model
         from lowcost_mocap.mocap_core.sensorfile import write_sensor_csv

@@ -7,7 +7,7 @@ import pytest
 
 from mocap_core import evaluation
 from mocap_core.cli import main
-from mocap_core.commands.evaluation import fit_package
+from mocap_core.training import fit_package
 from mocap_core.data import CMU_DIR
 from mocap_core.database import build_database
 from mocap_core.modelfile import save_model

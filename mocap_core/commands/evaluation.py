@@ -6,8 +6,7 @@ import sys
 from pathlib import Path
 
 from ..errors import MocapError
-
-MEAN_METHOD = "mean"
+from ..training import MEAN_METHOD, fit_package
 
 
 def register(subparsers):
@@ -103,28 +102,6 @@ def run_evaluate(args):
     print(format_report(report, label=f"{package.method} ({args.model})"))
     if args.json is not None:
         _write_json(args.json, report)
-
-
-def fit_package(method, database, source="", **params):
-    """Fit ``method`` (a key of ``METHODS``) with ``params`` on a :class:`~mocap_core.database.
-    Database` -> :class:`~mocap_core.modelfile.ModelPackage`.
-
-    The rest root position is ``(0, median root height, 0)`` m of the database. The training
-    metadata holds ``database`` (``source``, the file name), ``database_seed``, ``takes`` (names)
-    and ``frames``: :func:`~mocap_core.evaluation.training_seeds` reads them.
-    """
-    import numpy as np
-
-    from ..modelfile import ModelPackage, create_model
-
-    model = create_model(method, **params).fit(database.c, database.q, takes=database.take)
-    height = float(np.median(database.root_position[:, 1])) if database.n_frames else 0.0
-    return ModelPackage(model=model, skeleton=database.skeleton,
-                        joint_names=list(database.joint_names), layout=database.layout,
-                        fps=database.fps, rest_root_position=np.array([0.0, height, 0.0]),
-                        metadata={"database": str(source), "database_seed": int(database.seed),
-                                  "takes": list(database.take_names),
-                                  "frames": int(database.n_frames)})
 
 
 def mean_baseline(database_path):

@@ -140,7 +140,7 @@ def run_train(args):
     """``train``: fit a model on a database file, save it, print a summary."""
     from ..database import load_database
     from ..modelfile import save_model
-    from .evaluation import fit_package
+    from ..training import fit_package
 
     _refuse_overwrite(args.output, args.force)
     params = training_params(args.method, args)

@@ -1,5 +1,80 @@
-"""Commands: (being written)."""
+"""Command: ``demo``, the main job on the embedded default data.
+
+Builds the database from the embedded CMU takes except the held-out test takes, trains the
+default method, simulates the sensors of one held-out take (another seed, perturbed mounts),
+synthesizes it, prints its accuracy beside the mean-pose baseline, and writes what the Blender
+bake needs (``make demo`` then runs ``scripts/batch_synthesize.py`` on them).
+"""
+
+from pathlib import Path
+
+import numpy as np
+
+#: The held-out take the demo synthesizes by default (a walk: easy to judge by eye).
+DEMO_TAKE = "08_03"
 
 
 def register(subparsers):
-    """Add this module's commands to ``subparsers``."""
+    """Add ``demo`` to ``subparsers``."""
+    from ..modelfile import DEFAULT_METHOD
+
+    parser = subparsers.add_parser(
+        "demo", help="train on the embedded data, synthesize a held-out take, print accuracy",
+        description="The whole pipeline on the embedded CMU data: build the database from the "
+        "training takes (every embedded take but the held-out test takes), train a model, "
+        "simulate the sensors of a held-out test take (another seed, perturbed mounts), "
+        "synthesize it and print its accuracy beside the mean-pose baseline. Writes the "
+        "database, the model, the take's sensor CSV and the synthesized BVH to the output "
+        "folder.")
+    parser.add_argument("--out", type=Path, default=Path("out"), metavar="DIR",
+                        help="output folder (default out/)")
+    parser.add_argument("--method", default=DEFAULT_METHOD,
+                        help=f"method to train (default {DEFAULT_METHOD})")
+    parser.add_argument("--take", default=DEMO_TAKE,
+                        help=f"held-out test take to synthesize (default {DEMO_TAKE})")
+    parser.add_argument("--seed", type=int, default=0, help="database simulation seed")
+    parser.set_defaults(func=run_demo)
+
+
+def run_demo(args):
+    """``demo``: see the module docstring."""
+    from ..bvh import write_bvh
+    from ..database import build_database
+    from ..errors import MocapError
+    from ..evaluation import (DEFAULT_SEEDS, evaluate_packages, format_comparison, load_split,
+                              load_test_takes, split_take_paths)
+    from ..modelfile import METHODS, save_model
+    from ..sensorfile import write_sensor_csv
+    from ..training import MEAN_METHOD, fit_package
+    from .model import posed_motion
+
+    if args.method not in METHODS:
+        raise MocapError(f"demo: unknown method {args.method!r} (known: {', '.join(METHODS)})")
+    if args.take not in load_split()["test"]:
+        raise MocapError(f"demo: take {args.take} is not a held-out test take "
+                         f"(test takes: {', '.join(load_split()['test'])})")
+    args.out.mkdir(parents=True, exist_ok=True)
+    database = build_database(split_take_paths(("train", "validation")), seed=args.seed)
+    database.save(args.out / "demo_database.npz")
+    print(f"database: {database.n_frames} frames of {database.n_takes} training takes")
+    package = fit_package(args.method, database, source="demo_database.npz")
+    save_model(args.out / "demo_model.npz", package)
+    print(f"model: {args.method}, written to {args.out / 'demo_model.npz'}")
+
+    take_path = split_take_paths(("test",), {"test": [args.take]})[0]
+    take = load_test_takes([take_path])[0]
+    seed = DEFAULT_SEEDS[0]
+    frames = take.sensor_frames(package.layout, package.fps, seed)
+    times = np.arange(len(frames)) / package.fps
+    sensors_path = args.out / f"{args.take}_sensors.csv"
+    write_sensor_csv(sensors_path, times, frames, package.layout.names, overwrite=True)
+    poses = package.model.synthesizer().run(frames)
+    write_bvh(args.out / f"{args.take}_synthesized.bvh",
+              posed_motion(package, poses, package.fps, f"{args.take}_synthesized"))
+
+    mean = fit_package(MEAN_METHOD, database, source="demo_database.npz")
+    evaluation = evaluate_packages([package, mean], [take], seeds=(seed,))
+    print(f"\nheld-out take {args.take} ({take.action}), sensors simulated with seed {seed} "
+          "and perturbed mounts:")
+    print(format_comparison(evaluation.reports, [args.method, "mean pose"]))
+    print(f"\nwrote {sensors_path} and {args.out / (args.take + '_synthesized.bvh')}")

@@ -1,0 +1,31 @@
+"""Training: fit a method on a motion database into a model package ready to save.
+
+The one place the command line (``train``, ``compare``, ``demo``), the evaluation scripts and the
+Blender add-on's training job turn a :class:`~mocap_core.database.Database` into a
+:class:`~mocap_core.modelfile.ModelPackage`.
+"""
+
+import numpy as np
+
+#: The mean-pose baseline's method name (always in comparison tables).
+MEAN_METHOD = "mean"
+
+
+def fit_package(method, database, source="", **params):
+    """Fit ``method`` (a key of ``METHODS``) with ``params`` on a :class:`~mocap_core.database.
+    Database` -> :class:`~mocap_core.modelfile.ModelPackage`.
+
+    The rest root position is ``(0, median root height, 0)`` m of the database. The training
+    metadata holds ``database`` (``source``, the file name), ``database_seed``, ``takes`` (names)
+    and ``frames``: :func:`~mocap_core.evaluation.training_seeds` reads them.
+    """
+    from .modelfile import ModelPackage, create_model
+
+    model = create_model(method, **params).fit(database.c, database.q, takes=database.take)
+    height = float(np.median(database.root_position[:, 1])) if database.n_frames else 0.0
+    return ModelPackage(model=model, skeleton=database.skeleton,
+                        joint_names=list(database.joint_names), layout=database.layout,
+                        fps=database.fps, rest_root_position=np.array([0.0, height, 0.0]),
+                        metadata={"database": str(source), "database_seed": int(database.seed),
+                                  "takes": list(database.take_names),
+                                  "frames": int(database.n_frames)})
