@@ -25,7 +25,7 @@ install: $(VENV)/.installed
 demo: $(VENV)/.installed
 	$(VENV)/bin/python -m mocap_core demo --out out
 	$(VENV)/bin/python scripts/batch_synthesize.py --model out/demo_model.npz \
-		--sensors out/08_03_sensors.csv --create-armature --output out/demo.blend
+		--sensors out/demo_sensors.csv --action demo_take --create-armature --output out/demo.blend
 
 test-bpy50: $(VENV)/.installed
 	$(VENV)/bin/python -m pytest

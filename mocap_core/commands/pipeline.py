@@ -66,15 +66,15 @@ def run_demo(args):
     seed = DEFAULT_SEEDS[0]
     frames = take.sensor_frames(package.layout, package.fps, seed)
     times = np.arange(len(frames)) / package.fps
-    sensors_path = args.out / f"{args.take}_sensors.csv"
+    sensors_path = args.out / "demo_sensors.csv"
+    synthesized_path = args.out / "demo_synthesized.bvh"
     write_sensor_csv(sensors_path, times, frames, package.layout.names, overwrite=True)
     poses = package.model.synthesizer().run(frames)
-    write_bvh(args.out / f"{args.take}_synthesized.bvh",
-              posed_motion(package, poses, package.fps, f"{args.take}_synthesized"))
+    write_bvh(synthesized_path, posed_motion(package, poses, package.fps, args.take))
 
     mean = fit_package(MEAN_METHOD, database, source="demo_database.npz")
     evaluation = evaluate_packages([package, mean], [take], seeds=(seed,))
     print(f"\nheld-out take {args.take} ({take.action}), sensors simulated with seed {seed} "
           "and perturbed mounts:")
     print(format_comparison(evaluation.reports, [args.method, "mean pose"]))
-    print(f"\nwrote {sensors_path} and {args.out / (args.take + '_synthesized.bvh')}")
+    print(f"\nwrote {sensors_path} (take {args.take}) and {synthesized_path}")
