@@ -99,7 +99,7 @@ def table(rows, methods, sizes):
         for n in sizes:
             row = next(r for r in rows if r["method"] == method and r["frames"] == n)
             cells.append(row["error"] if "error" in row
-                         else f"{row['fit_s']:.1f} s / {row['peak_rss_mib']:.0f} MiB")
+                         else f"{row['fit_s']:.2f} s / {row['peak_rss_mib']:.0f} MiB")
         lines.append(f"| {method} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

@@ -1,0 +1,192 @@
+"""Part-based motion matching (``--method parts``): each limb matched on its own sensors.
+
+Whole-body matching (:mod:`.matching`) can only output poses the database holds as a whole; a
+performance that combines a known arm motion with a known leg motion never seen together (dance)
+falls between them. Here the body is split into parts:
+
+- each *limb* (by default the left arm, right arm, left leg and right leg) is driven by its own
+  sensors only (an arm by its forearm and upper-arm sensors, a leg by its shin and thigh
+  sensors): a :class:`~mocap_core.matching.MotionMatchingModel` fitted on those sensor channels
+  and that limb's joints, with its own candidate pool tracking its own place in the database;
+- the *trunk* (every joint in no limb: root, spine, neck, head) comes from a whole-body
+  :class:`~mocap_core.matching.MotionMatchingModel` on all sensors, fitted on those joints;
+
+and each frame's pose assembles the parts' outputs. Everything each part does is the causal
+matcher of :mod:`.matching` (its filter and lead included), so the method is as causal as
+``match``. Runtime numpy only.
+"""
+
+import numpy as np
+
+from .matching import MotionMatchingModel
+from .neighbours import StepSynthesizer
+
+#: ``[[sensor indices], [joint indices]]`` per limb for the default sensor layout (left_forearm,
+#: left_upper_arm, right_forearm, right_upper_arm, left_shin, left_thigh, right_shin,
+#: right_thigh) and default joint set (Hips, LeftUpLeg, LeftLeg, LeftFoot, LeftToeBase,
+#: RightUpLeg, RightLeg, RightFoot, RightToeBase, LowerBack, Spine, Spine1, Neck, Neck1, Head,
+#: LeftArm, LeftForeArm, LeftHand, RightArm, RightForeArm, RightHand).
+DEFAULT_LIMBS = [[[0, 1], [15, 16, 17]], [[2, 3], [18, 19, 20]],
+                 [[4, 5], [1, 2, 3, 4]], [[6, 7], [5, 6, 7, 8]]]
+
+
+class PartsModel:
+    """Motion matching per body part (see the module docstring).
+
+    ``limbs``: ``[[sensor indices], [joint indices]]`` per limb (sensor ``s`` is channels
+    ``3s .. 3s+2`` of ``c``; joint ``k`` is columns ``4k .. 4k+3`` of ``q``), no joint in two
+    limbs; ``body_params`` and ``limb_params``: :class:`~mocap_core.matching.MotionMatchingModel`
+    parameters (dicts, ``None``: its defaults) of the trunk and of every limb.
+    Learned: ``body_`` (the trunk's fitted model, all channels, the joints in no limb) and
+    ``limbs_`` (one fitted model per limb, its channels and joints); ``trunk_joints_ (J,)``
+    int64 the joints in no limb; ``n_channels_``; ``n_outputs_``.
+    """
+
+    method = "parts"
+
+    def __init__(self, limbs=None, body_params=None, limb_params=None):
+        self.limbs = limbs
+        self.body_params = body_params
+        self.limb_params = limb_params
+
+    def get_params(self):
+        """Constructor parameters as a dict (JSON-ready)."""
+        return {"limbs": self.limbs, "body_params": self.body_params,
+                "limb_params": self.limb_params}
+
+    def limb_spec(self):
+        """``[(sensors (s,) int64, joints (j,) int64)]``: the ``limbs`` parameter (default
+        :data:`DEFAULT_LIMBS`)."""
+        limbs = DEFAULT_LIMBS if self.limbs is None else self.limbs
+        return [(np.asarray(sensors, dtype=np.int64), np.asarray(joints, dtype=np.int64))
+                for sensors, joints in limbs]
+
+    def fit(self, c, q, takes=None):
+        """Learn from sensor frames ``c (n, C) float32 g`` and poses ``q (n, 4K)``; ``takes
+        (n,)`` int take ids (``None``: one take), as :meth:`MotionMatchingModel.fit`."""
+        c, q = np.asarray(c), np.asarray(q)
+        self.n_channels_ = c.shape[1]
+        self.n_outputs_ = q.shape[1]
+        spec = self.limb_spec()
+        self.trunk_joints_ = _trunk_joints(spec, self.n_channels_, self.n_outputs_)
+        self.body_ = MotionMatchingModel(**(self.body_params or {})).fit(
+            c, q[:, _columns(self.trunk_joints_)], takes)
+        self.limbs_ = [MotionMatchingModel(**(self.limb_params or {})).fit(
+            c[:, _channels(sensors)], q[:, _columns(joints)], takes) for sensors, joints in spec]
+        return self
+
+    def predict(self, c, takes=None):
+        """Poses ``(n, 4K) float64`` of sensor frames ``c (n, C)`` g, take by take (``takes
+        (n,)`` ids, ``None``: one take), every part without its exponential filter. Pure."""
+        c = np.asarray(c)
+        out = np.empty((len(c), self.n_outputs_))
+        out[:, _columns(self.trunk_joints_)] = self.body_.predict(c, takes)
+        for (sensors, joints), limb in zip(self.limb_spec(), self.limbs_):
+            out[:, _columns(joints)] = limb.predict(c[:, _channels(sensors)], takes)
+        return out
+
+    def synthesizer(self, smoothing=None, use_kdtree=False):
+        """A :class:`PartsSynthesizer`; ``smoothing`` ``None`` takes each part's default."""
+        return PartsSynthesizer(self, smoothing=smoothing, use_kdtree=use_kdtree)
+
+    def to_arrays(self):
+        """The learned state as plain numeric arrays (for the model file): the parts' arrays
+        under ``body.<name>`` and ``limb<i>.<name>``, and the output width."""
+        arrays = {f"body.{key}": value for key, value in self.body_.to_arrays().items()}
+        for i, limb in enumerate(self.limbs_):
+            arrays.update({f"limb{i}.{key}": value for key, value in limb.to_arrays().items()})
+        arrays["n_outputs"] = np.asarray(self.n_outputs_, dtype=np.int64)
+        return arrays
+
+    @classmethod
+    def from_arrays(cls, arrays, params):
+        """A fitted model from :meth:`to_arrays` output and :meth:`get_params` output."""
+        model = cls(**params)
+        spec = model.limb_spec()
+        model.body_ = MotionMatchingModel.from_arrays(_prefixed(arrays, "body."),
+                                                      model.body_params or {})
+        model.limbs_ = [MotionMatchingModel.from_arrays(_prefixed(arrays, f"limb{i}."),
+                                                        model.limb_params or {})
+                        for i in range(len(spec))]
+        model.n_channels_ = model.body_.n_channels_
+        model.n_outputs_ = int(arrays["n_outputs"])
+        model.trunk_joints_ = _trunk_joints(spec, model.n_channels_, model.n_outputs_)
+        for i, ((sensors, joints), limb) in enumerate(zip(spec, model.limbs_)):
+            if limb.n_channels_ != 3 * len(sensors) or limb.n_outputs_ != 4 * len(joints):
+                raise ValueError(f"limb {i}: arrays for {limb.n_channels_} channels and "
+                                 f"{limb.n_outputs_} outputs, the limb has {len(sensors)} "
+                                 f"sensors and {len(joints)} joints")
+        if model.body_.n_outputs_ != 4 * len(model.trunk_joints_):
+            raise ValueError(f"body: arrays for {model.body_.n_outputs_} outputs, the trunk has "
+                             f"{len(model.trunk_joints_)} joints")
+        return model
+
+
+class PartsSynthesizer(StepSynthesizer):
+    """The online synthesizer of a :class:`PartsModel`: one
+    :class:`~mocap_core.matching.MatchingSynthesizer` per part, outputs assembled per frame.
+
+    ``smoothing``: every part's exponential filter weight (``None``: each part model's);
+    ``use_kdtree`` as for ``MatchingSynthesizer``. ``parts`` lists the trunk's synthesizer,
+    then the limbs'.
+    """
+
+    def __init__(self, model, smoothing=None, use_kdtree=False):
+        self._trunk_columns = _columns(model.trunk_joints_)
+        self._limbs = [(_channels(sensors), _columns(joints))
+                       for sensors, joints in model.limb_spec()]
+        self.parts = [part.synthesizer(smoothing=smoothing, use_kdtree=use_kdtree)
+                      for part in [model.body_] + model.limbs_]
+        super().__init__(model)
+
+    def reset(self):
+        super().reset()
+        for part in self.parts:
+            part.reset()
+
+    def step(self, c):
+        """One sensor frame ``c (C,) g`` -> pose ``(4K,) float64`` unit quaternions."""
+        c = self.check_frame(c)
+        pose = np.empty(self.model.n_outputs_)
+        pose[self._trunk_columns] = self.parts[0].step(c)
+        for (channels, columns), part in zip(self._limbs, self.parts[1:]):
+            pose[columns] = part.step(c[channels])
+        return self._finish(pose)
+
+
+def _channels(sensors):
+    """Channel indices ``(3 s,) int64`` of sensor indices ``sensors (s,)``."""
+    return (3 * np.asarray(sensors, dtype=np.int64)[:, None] + np.arange(3)).reshape(-1)
+
+
+def _columns(joints):
+    """Pose-vector columns ``(4 j,) int64`` of joint indices ``joints (j,)``."""
+    return (4 * np.asarray(joints, dtype=np.int64)[:, None] + np.arange(4)).reshape(-1)
+
+
+def _trunk_joints(spec, n_channels, n_outputs):
+    """Joints ``(J,) int64`` in no limb of ``spec``; ValueError if a limb's sensor or joint is
+    out of range, a joint is in two limbs or no joint is left for the trunk."""
+    n_sensors, n_joints = n_channels // 3, n_outputs // 4
+    taken = np.zeros(n_joints, dtype=bool)
+    for i, (sensors, joints) in enumerate(spec):
+        if len(sensors) == 0 or len(joints) == 0:
+            raise ValueError(f"limb {i} needs at least one sensor and one joint")
+        if sensors.min() < 0 or sensors.max() >= n_sensors:
+            raise ValueError(f"limb {i}: sensor indices {sensors.tolist()} outside 0..."
+                             f"{n_sensors - 1}")
+        if joints.min() < 0 or joints.max() >= n_joints:
+            raise ValueError(f"limb {i}: joint indices {joints.tolist()} outside 0..."
+                             f"{n_joints - 1}")
+        if taken[joints].any() or len(set(joints.tolist())) != len(joints):
+            raise ValueError(f"limb {i}: joints {joints[taken[joints]].tolist()} already in "
+                             f"another limb")
+        taken[joints] = True
+    if taken.all():
+        raise ValueError("every joint is in a limb: none left for the trunk")
+    return np.flatnonzero(~taken)
+
+
+def _prefixed(arrays, prefix):
+    """The entries of ``arrays`` whose key starts with ``prefix``, the prefix removed."""
+    return {key[len(prefix):]: value for key, value in arrays.items() if key.startswith(prefix)}
