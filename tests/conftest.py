@@ -42,3 +42,13 @@ def pytest_unconfigure(config):
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(_EXIT_STATUS["status"])
+
+
+def pytest_report_header(config):
+    """Name the Blender module the suite runs on (CI runs it on bpy 5.0.1 and 4.5.15)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return f"bpy {version('bpy')}"
+    except PackageNotFoundError:
+        return "bpy not installed: the add-on tests will fail"
