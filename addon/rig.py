@@ -12,13 +12,13 @@ rotation are treated as if they did.)
 
 import json
 import re
-from pathlib import Path
 
 import bpy
 import numpy as np
 
 from ..mocap_core import quat
 from ..mocap_core.errors import MocapError
+from ..mocap_core.fileio import check_format, parse_json, read_text, write_text
 
 #: Y-up (core) to Z-up (Blender): +90 degrees about X, wxyz.
 Y_UP_TO_Z_UP = np.array([np.sqrt(0.5), np.sqrt(0.5), 0.0, 0.0])
@@ -148,14 +148,8 @@ class BoneMap:
     @classmethod
     def from_json(cls, text, source="<text>"):
         """Read a map from JSON ``text``; :class:`BoneMapError` naming ``source`` and the field."""
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as error:
-            raise BoneMapError(f"{source}: not JSON (line {error.lineno}): {error.msg}") from None
-        if not isinstance(data, dict) or data.get("format") != cls.FORMAT:
-            raise BoneMapError(f"{source}: not a bone map (field 'format' must be {cls.FORMAT!r})")
-        if not isinstance(data.get("version"), int) or data["version"] > cls.VERSION:
-            raise BoneMapError(f"{source}: field 'version' must be an integer <= {cls.VERSION}")
+        data = parse_json(text, source, BoneMapError)
+        check_format(data, source, BoneMapError, "bone map", cls.FORMAT, cls.VERSION)
         bones = data.get("bones")
         if not isinstance(bones, dict) or not all(
                 isinstance(k, str) and isinstance(v, str) for k, v in bones.items()):
@@ -163,17 +157,13 @@ class BoneMap:
         return cls(bones)
 
     def save(self, path):
-        """Write the map as JSON to ``path``."""
-        Path(path).write_text(self.to_json() + "\n", encoding="utf-8")
+        """Write the map as JSON to ``path`` (safely: see ``fileio.replacing``)."""
+        write_text(path, self.to_json() + "\n")
 
     @classmethod
     def load(cls, path):
         """Read a map saved by :meth:`save`; :class:`BoneMapError` if unreadable."""
-        try:
-            text = Path(path).read_text(encoding="utf-8")
-        except OSError as error:
-            raise BoneMapError(f"{path}: cannot read bone map: {error.strerror}") from None
-        return cls.from_json(text, source=str(path))
+        return cls.from_json(read_text(path, BoneMapError, "bone map"), source=str(path))
 
     def __len__(self):
         return len(self.mapping)

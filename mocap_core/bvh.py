@@ -29,11 +29,11 @@ import lzma
 import os
 import warnings
 import zlib
-from pathlib import Path
 
 import numpy as np
 
 from . import quat
+from .data import take_stem
 from .errors import BVHError
 from .motion import Motion
 from .skeleton import Skeleton
@@ -71,14 +71,6 @@ def _read_text(path):
         return data.decode("utf-8")
     except UnicodeDecodeError:
         return data.decode("latin-1")
-
-
-def _take_name(path):
-    name = Path(path).name
-    for suffix in (".gz", ".xz", ".bvh"):
-        if name.lower().endswith(suffix.lower()):
-            name = name[: -len(suffix)]
-    return name
 
 
 class _Joint:
@@ -365,7 +357,7 @@ def read_bvh(path, unit=None):
     return Motion(skeleton,
                   _positions(values, joints[0], 0, n_frames) * unit,
                   _euler_to_quat(values, joints, first_columns),
-                  fps=_fps_from_frame_time(frame_time), name=_take_name(path), unit=unit,
+                  fps=_fps_from_frame_time(frame_time), name=take_stem(path), unit=unit,
                   channel_layouts=[j.channels for j in joints], translations=translations)
 
 

@@ -27,8 +27,6 @@ seed, metadata).
 """
 
 import json
-import zipfile
-import zlib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -39,11 +37,13 @@ from .cleaning import clean_outliers
 from .data import action_of, take_stem
 from .errors import DatabaseError, MocapError
 from .fileio import replacing
+from .npzfile import header_arrays, read_array, read_header, read_npz, read_skeleton, \
+    skeleton_arrays
 from .progress import progress_for
 from .quat import angle_between
 from .sensorfile import read_sensor_csv
 from .sensors import SensorLayout, simulate_readings
-from .skeleton import Skeleton, default_joint_set
+from .skeleton import default_joint_set
 from .sync import align_by_strike
 
 FORMAT = "mocap-database"
@@ -54,8 +54,8 @@ UNIT_TOLERANCE = 1e-3
 #: to the median frame-to-frame change of the rest of the take.
 TPOSE_MIN_JUMP_DEG = 2.0
 TPOSE_JUMP_RATIO = 5.0
-_ARRAY_KEYS = ("format", "version", "meta", "c", "q", "root_position", "take",
-               "parents", "offsets", "end_site_joints", "end_site_offsets")
+#: What a database file is called in error messages.
+NOUN = "database file"
 
 
 @dataclass
@@ -157,7 +157,6 @@ class Database:
     def save(self, path):
         """Write the database to ``path`` (``.npz``, see the module docstring); written to
         ``<path>.part`` and renamed when complete, so a failure never leaves a partial file."""
-        end_joints = sorted(int(j) for j in self.skeleton.end_sites)
         meta = {
             "take_names": list(self.take_names),
             "take_actions": list(self.take_actions),
@@ -169,19 +168,12 @@ class Database:
             "metadata": self.metadata,
         }
         arrays = {
-            "format": np.array(FORMAT),
-            "version": np.array(VERSION, dtype=np.int64),
-            "meta": np.array(json.dumps(meta)),
+            **header_arrays(FORMAT, VERSION, meta),
             "c": np.asarray(self.c, dtype=np.float32),
             "q": np.asarray(self.q, dtype=np.float32),
             "root_position": np.asarray(self.root_position, dtype=np.float32),
             "take": np.asarray(self.take, dtype=np.int32),
-            "parents": np.asarray(self.skeleton.parents, dtype=np.int32),
-            "offsets": np.asarray(self.skeleton.offsets, dtype=np.float64),
-            "end_site_joints": np.asarray(end_joints, dtype=np.int32),
-            "end_site_offsets": np.asarray(
-                [self.skeleton.end_sites[j] for j in end_joints], dtype=np.float64
-            ).reshape(len(end_joints), 3),
+            **skeleton_arrays(self.skeleton),
         }
         with replacing(path) as partial, open(partial, "wb") as stream:
             np.savez_compressed(stream, **arrays)
@@ -195,65 +187,9 @@ class Database:
 
 def load_database(path):
     """Read the database file ``path`` -> :class:`Database` (see :meth:`Database.load`)."""
-    arrays = _read_npz(path)
-    meta = _read_meta(path, arrays)
+    arrays = read_npz(path, DatabaseError, NOUN)
+    meta = read_header(path, arrays, DatabaseError, NOUN, FORMAT, VERSION)
     return _database_from(path, arrays, meta)
-
-
-def _read_npz(path):
-    """Every array of the npz ``path`` as a dict, refusing pickles."""
-    try:
-        npz = np.load(path, allow_pickle=False)
-    except FileNotFoundError as error:
-        raise DatabaseError(f"{path}: no such file") from error
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as error:
-        raise DatabaseError(f"{path}: not a database file (not a readable .npz: {error})") \
-            from error
-    if not isinstance(npz, np.lib.npyio.NpzFile):
-        raise DatabaseError(f"{path}: not a database file (not an .npz archive)")
-    with npz:
-        arrays = {}
-        for key in npz.files:
-            try:
-                arrays[key] = npz[key]
-            except ValueError as error:
-                raise DatabaseError(
-                    f"{path}: field '{key}' holds Python objects (pickles are refused)"
-                ) from error
-            except (zipfile.BadZipFile, zlib.error, EOFError, OSError) as error:
-                raise DatabaseError(f"{path}: damaged database: field '{key}' cannot be "
-                                    f"read ({error})") from error
-        return arrays
-
-
-def _read_meta(path, arrays):
-    """Check ``format`` and ``version`` and decode the JSON ``meta`` -> dict."""
-    fmt = arrays.get("format")
-    if fmt is None or fmt.shape != () or fmt.dtype.kind != "U" or str(fmt) != FORMAT:
-        raise DatabaseError(f"{path}: not a database file (field 'format' is not '{FORMAT}')")
-    version = arrays.get("version")
-    if version is None or version.shape != () or version.dtype.kind not in "iu" \
-            or int(version) < 1:
-        raise DatabaseError(f"{path}: field 'version' missing or not a positive integer")
-    if int(version) > VERSION:
-        raise DatabaseError(
-            f"{path}: database version {int(version)} is newer than this program reads "
-            f"({VERSION}); update the program"
-        )
-    for key in _ARRAY_KEYS:
-        if key not in arrays:
-            raise DatabaseError(f"{path}: damaged database: field '{key}' missing")
-    raw = arrays["meta"]
-    if raw.shape != () or raw.dtype.kind != "U":
-        raise DatabaseError(f"{path}: damaged database: field 'meta' is not a JSON string")
-    try:
-        meta = json.loads(str(raw))
-    except json.JSONDecodeError as error:
-        raise DatabaseError(f"{path}: damaged database: field 'meta' is not JSON ({error})") \
-            from error
-    if not isinstance(meta, dict):
-        raise DatabaseError(f"{path}: damaged database: field 'meta' is not a JSON object")
-    return meta
 
 
 def _meta_field(path, meta, key, kind):
@@ -275,18 +211,7 @@ def _meta_field(path, meta, key, kind):
 
 def _array_field(path, arrays, key, kinds, shape):
     """``arrays[key]`` checked for dtype kind and shape (``None`` entries match any length)."""
-    value = arrays[key]
-    if value.dtype.kind not in kinds or value.ndim != len(shape) or any(
-        want is not None and have != want for have, want in zip(value.shape, shape)
-    ):
-        want = "(" + ", ".join("n" if s is None else str(s) for s in shape) + ")"
-        raise DatabaseError(
-            f"{path}: damaged database: field '{key}' has shape {value.shape} "
-            f"dtype {value.dtype}, expected {want}"
-        )
-    if value.dtype.kind == "f" and not np.all(np.isfinite(value)):
-        raise DatabaseError(f"{path}: damaged database: field '{key}' has non-finite values")
-    return value
+    return read_array(path, arrays, key, kinds, shape, DatabaseError, NOUN)
 
 
 def _database_from(path, arrays, meta):
@@ -307,13 +232,7 @@ def _database_from(path, arrays, meta):
     except MocapError as error:
         raise DatabaseError(str(error)) from error
 
-    n_joints = len(skeleton_names)
-    parents = _array_field(path, arrays, "parents", "iu", (n_joints,))
-    offsets = _array_field(path, arrays, "offsets", "f", (n_joints, 3))
-    end_joints = _array_field(path, arrays, "end_site_joints", "iu", (None,))
-    end_offsets = _array_field(path, arrays, "end_site_offsets", "f", (len(end_joints), 3))
-    skeleton = _skeleton_from(path, Skeleton, skeleton_names, parents, offsets,
-                              end_joints, end_offsets)
+    skeleton = read_skeleton(path, arrays, skeleton_names, DatabaseError, NOUN)
     missing = [name for name in joint_names if name not in skeleton_names]
     if missing:
         raise DatabaseError(f"{path}: damaged database: joints {missing} not in the skeleton")
@@ -332,20 +251,6 @@ def _database_from(path, arrays, meta):
         take_actions=take_actions, fps=fps, joint_names=joint_names, skeleton=skeleton,
         layout=layout, seed=seed, metadata=metadata,
     )
-
-
-def _skeleton_from(path, skeleton_class, names, parents, offsets, end_joints, end_offsets):
-    n_joints = len(names)
-    parents = parents.astype(np.int64)
-    if n_joints == 0 or parents[0] != -1 or np.any(parents[1:] < 0) or np.any(
-        parents[1:] >= np.arange(1, n_joints)
-    ):
-        raise DatabaseError(f"{path}: damaged database: field 'parents' is not a hierarchy "
-                            "(root first, parents before children)")
-    if np.any((end_joints < 0) | (end_joints >= n_joints)):
-        raise DatabaseError(f"{path}: damaged database: field 'end_site_joints' out of range")
-    end_sites = {int(j): end_offsets[k].copy() for k, j in enumerate(end_joints)}
-    return skeleton_class(list(names), parents, offsets.astype(np.float64), end_sites)
 
 
 def _check_unit_quaternions(path, q, joint_names):

@@ -53,7 +53,9 @@ class MotionMatchingModel:
     ``n_blend`` poses blended, ``decay`` (per frame) and ``horizon`` (frames) of the trajectory
     cost, ``lead`` (frames) ahead in the database for the blended poses; ``smoothing`` in
     ``[0, 1)`` and ``smoothing_passes``: the synthesizer's default exponential filter
-    (:class:`~mocap_core.neighbours.PoseFilter`).
+    (:class:`~mocap_core.neighbours.PoseFilter`); ``sensor_weights``: ``(S,)`` weight of each
+    sensor's features in the PCA and the distances (``None``: all 1), folded into
+    ``feature_mean_`` and ``projection_``.
     Learned: ``c_mean_``, ``c_scale_`` (C,) g; ``feature_mean_`` (D,) and ``projection_``
     (D, d) of the PCA; ``features_ (n, d) float32`` projected database windows; ``q_ (n, 4K)
     float32`` unit poses; ``next_ (n,)`` following frame in the take (-1 at its end);
@@ -65,7 +67,7 @@ class MotionMatchingModel:
 
     def __init__(self, fps=60.0, cutoff_hz=3.0, dynamic_scale=1.0, raw_scale=1.0, window=1,
                  stride=2, n_components=40, n_candidates=30, n_fresh=20, n_blend=15, decay=0.5,
-                 horizon=4, lead=3, smoothing=0.5, smoothing_passes=3):
+                 horizon=4, lead=3, smoothing=0.5, smoothing_passes=3, sensor_weights=None):
         self.fps = fps
         self.cutoff_hz = cutoff_hz
         self.dynamic_scale = dynamic_scale
@@ -81,13 +83,14 @@ class MotionMatchingModel:
         self.lead = lead
         self.smoothing = smoothing
         self.smoothing_passes = smoothing_passes
+        self.sensor_weights = sensor_weights
 
     def get_params(self):
         """Constructor parameters as a dict (JSON-ready)."""
         return {name: getattr(self, name) for name in (
             "fps", "cutoff_hz", "dynamic_scale", "raw_scale", "window", "stride", "n_components",
             "n_candidates", "n_fresh", "n_blend", "decay", "horizon", "lead", "smoothing",
-            "smoothing_passes")}
+            "smoothing_passes", "sensor_weights")}
 
     def extractor(self):
         """The :class:`~mocap_core.features.FeatureExtractor` of this model's parameters."""
@@ -106,7 +109,9 @@ class MotionMatchingModel:
         self.c_mean_, self.c_scale_ = standardization(c)
         windows = self.extractor().transform(c, takes)
         self.feature_mean_ = windows.mean(axis=0)
-        self.projection_ = _pca_projection(windows - self.feature_mean_, self.n_components)
+        weights = self._column_weights(windows.shape[1], c.shape[1] // 3)
+        self.projection_ = weights[:, None] * _pca_projection(
+            (windows - self.feature_mean_) * weights, self.n_components)
         self.features_ = ((windows - self.feature_mean_) @ self.projection_).astype(np.float32)
         self.q_ = normalize_pose(q).astype(np.float32)
         self.next_, self.take_start_, self.take_end_ = _take_links(len(c), takes)
@@ -114,6 +119,16 @@ class MotionMatchingModel:
         self.n_outputs_ = q.shape[1]
         self._index = None
         return self
+
+    def _column_weights(self, n_columns, n_sensors):
+        """``(n_columns,)`` weight of each feature-window column: its sensor's entry of
+        ``sensor_weights`` (windows hold blocks of 3 numbers per sensor, sensors in order)."""
+        if self.sensor_weights is None:
+            return np.ones(n_columns)
+        weights = np.asarray(self.sensor_weights, dtype=np.float64)
+        if weights.shape != (n_sensors,):
+            raise ValueError(f"sensor_weights has {weights.size} entries for {n_sensors} sensors")
+        return np.tile(np.repeat(weights, 3), n_columns // (3 * n_sensors))
 
     def predict(self, c, takes=None):
         """Poses ``(n, 4K) float64`` of sensor frames ``c (n, C)`` g, matched take by take

@@ -27,6 +27,8 @@ from .errors import MocapError, ModelFileError
 from .fileio import replacing
 from .matching import MotionMatchingModel
 from .model import ManifoldModel
+from .npzfile import header_arrays, read_array, read_header, read_npz, read_skeleton, \
+    skeleton_arrays
 from .sensors import SensorLayout
 from .skeleton import Skeleton
 from .windowed import WindowedKNNModel
@@ -49,9 +51,11 @@ METHODS = {
 #: features, which beats the paper's model and every baseline on the validation takes (README).
 DEFAULT_METHOD = "match"
 
+#: What a model file is called in error messages.
+NOUN = "model file"
+
 _MODEL_PREFIX = "model/"
-_SKELETON_KEYS = ("skeleton/parents", "skeleton/offsets", "skeleton/end_site_joints",
-                  "skeleton/end_site_offsets")
+_SKELETON_PREFIX = "skeleton/"
 
 
 def create_model(method, **params):
@@ -99,7 +103,6 @@ def save_model(path, package):
     if model.method not in METHODS:
         raise ValueError(f"unknown method {model.method!r}")
     skeleton = package.skeleton
-    end_joints = sorted(int(j) for j in skeleton.end_sites)
     meta = {
         "method": model.method,
         "params": model.get_params(),
@@ -110,14 +113,8 @@ def save_model(path, package):
         "training": package.metadata,
     }
     arrays = {
-        "format": np.array(FORMAT),
-        "version": np.array(VERSION, dtype=np.int64),
-        "meta": np.array(json.dumps(meta)),
-        "skeleton/parents": np.asarray(skeleton.parents, dtype=np.int64),
-        "skeleton/offsets": np.asarray(skeleton.offsets, dtype=np.float64),
-        "skeleton/end_site_joints": np.asarray(end_joints, dtype=np.int64),
-        "skeleton/end_site_offsets": np.asarray(
-            [skeleton.end_sites[j] for j in end_joints], dtype=np.float64).reshape(-1, 3),
+        **header_arrays(FORMAT, VERSION, meta),
+        **skeleton_arrays(skeleton, _SKELETON_PREFIX),
         "rest_root_position": np.asarray(package.rest_root_position,
                                          dtype=np.float64).reshape(3),
     }
@@ -136,8 +133,8 @@ def load_model(path, layout=None):
     or truncated file, a file that is not a model file, a newer version, an unknown method,
     missing or inconsistent arrays, or a layout mismatch.
     """
-    arrays = _read_npz(path)
-    meta = _read_meta(path, arrays)
+    arrays = read_npz(path, ModelFileError, NOUN)
+    meta = read_header(path, arrays, ModelFileError, NOUN, FORMAT, VERSION)
     method = _meta_value(path, meta, "method", str)
     if method not in METHODS:
         raise ModelFileError(f"{path}: field 'method': unknown method {method!r} "
@@ -149,7 +146,8 @@ def load_model(path, layout=None):
         raise ModelFileError(f"{path}: field 'meta.fps' must be a positive number, got {fps}")
     training = _meta_value(path, meta, "training", dict)
     package_layout = _layout(path, meta)
-    skeleton = _skeleton(path, arrays, _names(path, meta, "skeleton_names"))
+    skeleton = read_skeleton(path, arrays, _names(path, meta, "skeleton_names"), ModelFileError,
+                             NOUN, _SKELETON_PREFIX)
     missing = [name for name in joint_names if name not in skeleton.names]
     if missing:
         raise ModelFileError(f"{path}: field 'joint_names': {missing} not in the skeleton")
@@ -160,56 +158,10 @@ def load_model(path, layout=None):
             f"{path}: field 'layout': the model expects sensors "
             f"{', '.join(package_layout.names)} (in this order), the input has "
             f"{', '.join(layout.names)}")
-    rest = _array(path, arrays, "rest_root_position", "f", (3,))
+    rest = read_array(path, arrays, "rest_root_position", "f", (3,), ModelFileError, NOUN)
     return ModelPackage(model=model, skeleton=skeleton, joint_names=joint_names,
                         layout=package_layout, fps=float(fps),
                         rest_root_position=rest.astype(np.float64), metadata=training)
-
-
-def _read_npz(path):
-    """Every array of the npz ``path`` as a dict (pickles refused, every member read)."""
-    try:
-        with open(path, "rb") as stream:
-            magic = stream.read(4)
-    except FileNotFoundError as error:
-        raise ModelFileError(f"{path}: no such file") from error
-    except OSError as error:
-        raise ModelFileError(f"{path}: cannot read ({error.strerror or error})") from error
-    if magic not in (b"PK\x03\x04", b"PK\x05\x06"):
-        raise ModelFileError(f"{path}: not a model file (not an .npz archive)")
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            return {key: npz[key] for key in npz.files}
-    except ValueError as error:
-        if "pickle" in str(error):
-            raise ModelFileError(f"{path}: a field holds Python objects (pickles are refused)") \
-                from error
-        raise ModelFileError(f"{path}: damaged model file ({error})") from error
-    except Exception as error:  # zipfile.BadZipFile, zlib.error, EOFError, OSError: damaged
-        raise ModelFileError(f"{path}: damaged or truncated model file ({error})") from error
-
-
-def _read_meta(path, arrays):
-    """Check ``format`` and ``version`` and decode ``meta`` -> dict."""
-    fmt = arrays.get("format")
-    if fmt is None or fmt.shape != () or fmt.dtype.kind != "U" or str(fmt) != FORMAT:
-        raise ModelFileError(f"{path}: not a model file (field 'format' is not '{FORMAT}')")
-    version = arrays.get("version")
-    if version is None or version.shape != () or version.dtype.kind not in "iu":
-        raise ModelFileError(f"{path}: field 'version' missing or not an integer")
-    if int(version) > VERSION:
-        raise ModelFileError(f"{path}: field 'version': model file version {int(version)} is "
-                             f"newer than this program reads ({VERSION}); update the program")
-    raw = arrays.get("meta")
-    if raw is None or raw.shape != () or raw.dtype.kind != "U":
-        raise ModelFileError(f"{path}: field 'meta' missing or not a JSON string")
-    try:
-        meta = json.loads(str(raw))
-    except json.JSONDecodeError as error:
-        raise ModelFileError(f"{path}: field 'meta' is not JSON ({error})") from error
-    if not isinstance(meta, dict):
-        raise ModelFileError(f"{path}: field 'meta' is not a JSON object")
-    return meta
 
 
 def _meta_value(path, meta, key, kind):
@@ -236,33 +188,6 @@ def _layout(path, meta):
         return SensorLayout.from_json(json.dumps(_meta_value(path, meta, "layout", dict)))
     except MocapError as error:
         raise ModelFileError(f"{path}: field 'meta.layout': {error}") from error
-
-
-def _array(path, arrays, key, kinds, shape):
-    """``arrays[key]`` checked for dtype kind and shape (None matches any length)."""
-    if key not in arrays:
-        raise ModelFileError(f"{path}: field '{key}' missing")
-    value = arrays[key]
-    if value.dtype.kind not in kinds or value.ndim != len(shape) or any(
-            want is not None and have != want for have, want in zip(value.shape, shape)):
-        raise ModelFileError(f"{path}: field '{key}' has shape {value.shape} dtype "
-                             f"{value.dtype}, expected {shape} of kind {kinds!r}")
-    if value.dtype.kind == "f" and not np.all(np.isfinite(value)):
-        raise ModelFileError(f"{path}: field '{key}' has non-finite values")
-    return value
-
-
-def _skeleton(path, arrays, names):
-    """The skeleton stored under ``skeleton/``."""
-    parents = _array(path, arrays, "skeleton/parents", "iu", (len(names),))
-    offsets = _array(path, arrays, "skeleton/offsets", "f", (len(names), 3))
-    end_joints = _array(path, arrays, "skeleton/end_site_joints", "iu", (None,))
-    end_offsets = _array(path, arrays, "skeleton/end_site_offsets", "f", (len(end_joints), 3))
-    try:
-        return Skeleton(names, parents, offsets,
-                        {int(j): end_offsets[k] for k, j in enumerate(end_joints)})
-    except ValueError as error:
-        raise ModelFileError(f"{path}: field 'skeleton/parents': {error}") from error
 
 
 def _model(path, arrays, method, params):

@@ -44,15 +44,26 @@ class PartsModel:
 
     method = "parts"
 
-    def __init__(self, limbs=None, body_params=None, limb_params=None):
+    def __init__(self, limbs=None, body_params=None, limb_params=None, context_weight=0.0):
         self.limbs = limbs
         self.body_params = body_params
         self.limb_params = limb_params
+        self.context_weight = context_weight
 
     def get_params(self):
         """Constructor parameters as a dict (JSON-ready)."""
         return {"limbs": self.limbs, "body_params": self.body_params,
-                "limb_params": self.limb_params}
+                "limb_params": self.limb_params, "context_weight": self.context_weight}
+
+    def limb_sensors(self, sensors, n_sensors):
+        """``(sensor indices the limb's model reads (s,) int64, its sensor_weights or None)``:
+        the limb's own sensors, or with ``context_weight > 0`` every sensor, the others weighted
+        ``context_weight``."""
+        if not self.context_weight:
+            return sensors, None
+        weights = np.full(n_sensors, float(self.context_weight))
+        weights[sensors] = 1.0
+        return np.arange(n_sensors), weights.tolist()
 
     def limb_spec(self):
         """``[(sensors (s,) int64, joints (j,) int64)]``: the ``limbs`` parameter (default
@@ -71,9 +82,20 @@ class PartsModel:
         self.trunk_joints_ = _trunk_joints(spec, self.n_channels_, self.n_outputs_)
         self.body_ = MotionMatchingModel(**(self.body_params or {})).fit(
             c, q[:, _columns(self.trunk_joints_)], takes)
-        self.limbs_ = [MotionMatchingModel(**(self.limb_params or {})).fit(
-            c[:, _channels(sensors)], q[:, _columns(joints)], takes) for sensors, joints in spec]
+        self.limbs_ = [self._limb_model(sensors).fit(c[:, channels], q[:, columns], takes)
+                       for (sensors, _), (channels, columns) in zip(spec, self.limb_columns())]
         return self
+
+    def limb_columns(self):
+        """``[(sensor channels (3 s,) int64, pose columns (4 j,) int64)]`` each fitted limb model
+        reads and writes."""
+        return [(_channels(self.limb_sensors(sensors, self.n_channels_ // 3)[0]),
+                 _columns(joints)) for sensors, joints in self.limb_spec()]
+
+    def _limb_model(self, sensors):
+        """The unfitted :class:`MotionMatchingModel` of a limb with ``sensors (s,)``."""
+        weights = self.limb_sensors(sensors, self.n_channels_ // 3)[1]
+        return MotionMatchingModel(**{**(self.limb_params or {}), "sensor_weights": weights})
 
     def predict(self, c, takes=None):
         """Poses ``(n, 4K) float64`` of sensor frames ``c (n, C)`` g, take by take (``takes
@@ -81,8 +103,8 @@ class PartsModel:
         c = np.asarray(c)
         out = np.empty((len(c), self.n_outputs_))
         out[:, _columns(self.trunk_joints_)] = self.body_.predict(c, takes)
-        for (sensors, joints), limb in zip(self.limb_spec(), self.limbs_):
-            out[:, _columns(joints)] = limb.predict(c[:, _channels(sensors)], takes)
+        for (channels, columns), limb in zip(self.limb_columns(), self.limbs_):
+            out[:, columns] = limb.predict(c[:, channels], takes)
         return out
 
     def synthesizer(self, smoothing=None, use_kdtree=False):
@@ -105,17 +127,17 @@ class PartsModel:
         spec = model.limb_spec()
         model.body_ = MotionMatchingModel.from_arrays(_prefixed(arrays, "body."),
                                                       model.body_params or {})
-        model.limbs_ = [MotionMatchingModel.from_arrays(_prefixed(arrays, f"limb{i}."),
-                                                        model.limb_params or {})
-                        for i in range(len(spec))]
         model.n_channels_ = model.body_.n_channels_
         model.n_outputs_ = int(arrays["n_outputs"])
         model.trunk_joints_ = _trunk_joints(spec, model.n_channels_, model.n_outputs_)
-        for i, ((sensors, joints), limb) in enumerate(zip(spec, model.limbs_)):
-            if limb.n_channels_ != 3 * len(sensors) or limb.n_outputs_ != 4 * len(joints):
+        model.limbs_ = [MotionMatchingModel.from_arrays(
+            _prefixed(arrays, f"limb{i}."), model._limb_model(sensors).get_params())
+            for i, (sensors, _) in enumerate(spec)]
+        for i, ((channels, columns), limb) in enumerate(zip(model.limb_columns(), model.limbs_)):
+            if limb.n_channels_ != len(channels) or limb.n_outputs_ != len(columns):
                 raise ValueError(f"limb {i}: arrays for {limb.n_channels_} channels and "
-                                 f"{limb.n_outputs_} outputs, the limb has {len(sensors)} "
-                                 f"sensors and {len(joints)} joints")
+                                 f"{limb.n_outputs_} outputs, the limb reads {len(channels)} "
+                                 f"channels and writes {len(columns)} pose columns")
         if model.body_.n_outputs_ != 4 * len(model.trunk_joints_):
             raise ValueError(f"body: arrays for {model.body_.n_outputs_} outputs, the trunk has "
                              f"{len(model.trunk_joints_)} joints")
@@ -133,8 +155,7 @@ class PartsSynthesizer(StepSynthesizer):
 
     def __init__(self, model, smoothing=None, use_kdtree=False):
         self._trunk_columns = _columns(model.trunk_joints_)
-        self._limbs = [(_channels(sensors), _columns(joints))
-                       for sensors, joints in model.limb_spec()]
+        self._limbs = model.limb_columns()
         self.parts = [part.synthesizer(smoothing=smoothing, use_kdtree=use_kdtree)
                       for part in [model.body_] + model.limbs_]
         super().__init__(model)

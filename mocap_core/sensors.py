@@ -26,6 +26,7 @@ import numpy as np
 
 from . import quat
 from .errors import SensorFileError
+from .fileio import parse_json, read_text, write_text
 from .sensorfile import check_sensor_names
 from .sync import lowpass_zero_phase, resample_streams
 
@@ -344,26 +345,16 @@ class SensorLayout:
     @classmethod
     def from_json(cls, text, source="<string>"):
         """Parse :meth:`to_json` text; SensorFileError naming ``source`` and the bad field."""
-        try:
-            document = json.loads(text)
-        except json.JSONDecodeError as error:
-            raise SensorFileError(f"{source}:{error.lineno}: not valid JSON: {error.msg}") from None
-        return cls(_parse_layout(document, source))
+        return cls(_parse_layout(parse_json(text, source, SensorFileError), source))
 
     @classmethod
     def load(cls, path):
         """Read a layout file written by :meth:`save`; SensorFileError if unreadable or invalid."""
-        try:
-            with open(path, encoding="utf-8") as handle:
-                text = handle.read()
-        except (OSError, UnicodeDecodeError) as error:
-            raise SensorFileError(f"{path}: cannot read the layout: {error}") from None
-        return cls.from_json(text, source=str(path))
+        return cls.from_json(read_text(path, SensorFileError, "the layout"), source=str(path))
 
     def save(self, path):
-        """Write the layout as JSON to ``path``."""
-        with open(path, "w", encoding="utf-8") as handle:
-            handle.write(self.to_json() + "\n")
+        """Write the layout as JSON to ``path`` (safely: see ``fileio.replacing``)."""
+        write_text(path, self.to_json() + "\n")
 
 
 def _random_unit(rng):

@@ -53,7 +53,7 @@ def test_default_assignment_follows_the_layout_and_round_trips(tmp_path):
 
 
 @pytest.mark.parametrize("text, fragment", [
-    ("{", "not JSON"),
+    ("{", "not valid JSON"),
     ('{"format": "other"}', "not a sensor assignment"),
     ('{"format": "mocap-sensor-assignment", "version": 9, "sensors": []}', "version 9"),
     ('{"format": "mocap-sensor-assignment", "version": 1, "sensors": [{"sensor": "left_forearm", '

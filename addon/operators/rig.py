@@ -2,6 +2,7 @@
 
 import bpy
 from bpy.props import StringProperty
+from bpy_extras.io_utils import ExportHelper, ImportHelper
 
 from ..rig import BoneMap, build_armature
 from .common import absolute, armature, bone_map, model_package, reports_errors, settings, \
@@ -24,19 +25,18 @@ class MOCAP_OT_bone_map_auto(bpy.types.Operator):
         return {'FINISHED'}
 
 
-class MOCAP_OT_bone_map_save(bpy.types.Operator):
+class MOCAP_OT_bone_map_save(bpy.types.Operator, ExportHelper):
     """Save the bone map as a preset (.json)"""
 
     bl_idname = "mocap.bone_map_save"
     bl_label = "Save Preset"
 
-    filepath: StringProperty(subtype='FILE_PATH')
+    filename_ext = ".json"
     filter_glob: StringProperty(default="*.json", options={'HIDDEN'})
 
     def invoke(self, context, event):
         self.filepath = settings(context).rig.preset_path or "bone_map.json"
-        context.window_manager.fileselect_add(self)
-        return {'RUNNING_MODAL'}
+        return super().invoke(context, event)
 
     @reports_errors
     def execute(self, context):
@@ -45,18 +45,13 @@ class MOCAP_OT_bone_map_save(bpy.types.Operator):
         return {'FINISHED'}
 
 
-class MOCAP_OT_bone_map_load(bpy.types.Operator):
+class MOCAP_OT_bone_map_load(bpy.types.Operator, ImportHelper):
     """Load a bone map preset (.json)"""
 
     bl_idname = "mocap.bone_map_load"
     bl_label = "Load Preset"
 
-    filepath: StringProperty(subtype='FILE_PATH')
     filter_glob: StringProperty(default="*.json", options={'HIDDEN'})
-
-    def invoke(self, context, event):
-        context.window_manager.fileselect_add(self)
-        return {'RUNNING_MODAL'}
 
     @reports_errors
     def execute(self, context):

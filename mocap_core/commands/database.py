@@ -1,9 +1,9 @@
 """Commands of the motion database: ``build-db``, ``info`` and ``simulate``."""
 
-import argparse
 from pathlib import Path
 
 from ..errors import MocapError
+from .arguments import joint_list, load_layout, positive_float, refuse_overwrite
 
 
 def register(subparsers):
@@ -30,13 +30,13 @@ def _register_build(subparsers):
                         help="add the embedded default data (42 CMU takes)")
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="DB.npz",
                         help="database file to write")
-    parser.add_argument("--fps", type=_positive_float, default=60.0,
+    parser.add_argument("--fps", type=positive_float, default=60.0,
                         help="frame rate of the database in Hz (default 60)")
     parser.add_argument("--seed", type=int, default=0,
                         help="simulation seed; take i uses SEED + i (default 0)")
     parser.add_argument("--layout", type=Path, metavar="L.json",
                         help="sensor layout JSON (default: the 8-sensor Wii layout)")
-    parser.add_argument("--joints", type=_joint_list, metavar="J1,J2,...",
+    parser.add_argument("--joints", type=joint_list, metavar="J1,J2,...",
                         help="joints of the poses (default: the default joint set)")
     parser.add_argument("--strike-joint", default="RightHand", metavar="JOINT",
                         help="fist joint used to align real sensor recordings (default RightHand)")
@@ -72,41 +72,11 @@ def _register_simulate(subparsers):
     parser.add_argument("--seed", type=int, default=0, help="simulation seed (default 0)")
     parser.add_argument("--layout", type=Path, metavar="L.json",
                         help="sensor layout JSON (default: the 8-sensor Wii layout)")
-    parser.add_argument("--fps", type=_positive_float, default=60.0,
+    parser.add_argument("--fps", type=positive_float, default=60.0,
                         help="frame rate of the CSV in Hz (default 60)")
     parser.add_argument("--force", action="store_true",
                         help="overwrite SENSORS.csv if it exists")
     parser.set_defaults(func=run_simulate)
-
-
-def _positive_float(text):
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not value > 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a positive number: {text!r}")
-    return value
-
-
-def _joint_list(text):
-    names = [name.strip() for name in text.split(",") if name.strip()]
-    if not names:
-        raise argparse.ArgumentTypeError("give at least one joint name")
-    return names
-
-
-def _refuse_overwrite(path, force):
-    """MocapError if ``path`` exists and ``force`` is not set (never lose the user's data)."""
-    if path.exists() and not force:
-        raise MocapError(f"{path}: already exists (use --force to overwrite it)")
-
-
-def _load_layout(path):
-    """The sensor layout of ``path``, or the default layout when ``path`` is None."""
-    from ..sensors import SensorLayout
-
-    return SensorLayout.default() if path is None else SensorLayout.load(path)
 
 
 def run_build(args):
@@ -117,9 +87,9 @@ def run_build(args):
     inputs = list(args.inputs) + (default_takes() if args.default else [])
     if not inputs:
         raise MocapError("build-db: give INPUT files or folders, or --default")
-    _refuse_overwrite(args.output, args.force)
+    refuse_overwrite(args.output, args.force)
     database = build_database(inputs, fps=args.fps, seed=args.seed,
-                              layout=_load_layout(args.layout), joint_names=args.joints,
+                              layout=load_layout(args.layout), joint_names=args.joints,
                               progress=not args.no_progress, strike_joint=args.strike_joint)
     database.save(args.output)
     print(f"wrote {args.output} ({args.output.stat().st_size / 1e6:.1f} MB)")
@@ -147,8 +117,8 @@ def run_simulate(args):
     from ..database import read_take, simulate_take
     from ..sensorfile import write_sensor_csv
 
-    _refuse_overwrite(args.output, args.force)
-    layout = _load_layout(args.layout)
+    refuse_overwrite(args.output, args.force)
+    layout = load_layout(args.layout)
     motion, dropped = read_take(args.take)
     frames = simulate_take(args.take, motion, layout, args.seed, args.fps)
     times = motion.resample(args.fps).times

@@ -4,6 +4,7 @@ import sys
 import time
 
 from ..errors import DeviceError
+from .arguments import load_layout
 
 
 def register(subparsers):
@@ -91,9 +92,8 @@ def _wii_source(args):
     """A :class:`WiiSource` from the layout, assignment and capture options."""
     from ..devices.assignment import SensorAssignment
     from ..devices.sources import WiiSource
-    from ..sensors import SensorLayout
 
-    layout = SensorLayout.load(args.layout) if args.layout else SensorLayout.default()
+    layout = load_layout(args.layout)
     assignment = SensorAssignment.load(args.assignment, layout) if args.assignment else None
     return WiiSource(assignment=assignment, layout=layout, capture_dir=args.capture_dir)
 

@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from ..errors import MocapError
+from ..fileio import write_text
 from ..training import MEAN_METHOD, fit_package
 
 
@@ -58,7 +59,7 @@ def _add_common(parser):
 
 def _write_json(path, document):
     try:
-        Path(path).write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
+        write_text(path, json.dumps(document, indent=2) + "\n")
     except OSError as error:
         raise MocapError(f"{path}: cannot write: {error}") from None
     print(f"wrote {path}")

@@ -1,6 +1,5 @@
 """Commands of the model: ``train`` (database -> model file) and ``synthesize`` (sensors -> BVH)."""
 
-import argparse
 import inspect
 import sys
 import time
@@ -10,7 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import MocapError
-from .database import _refuse_overwrite
+from .arguments import (chosen_options, non_negative_float, positive_int, refuse_overwrite,
+                        unit_interval)
 
 #: ``train`` option -> model parameter it sets (when the method has that parameter).
 TRAIN_OPTIONS = {
@@ -52,15 +52,15 @@ def _register_train(subparsers):
                         help="model file to write")
     parser.add_argument("--method", choices=sorted(METHODS), default=DEFAULT_METHOD,
                         help=f"model to fit (default {DEFAULT_METHOD})")
-    parser.add_argument("--clusters", type=_positive_int, metavar="K",
+    parser.add_argument("--clusters", type=positive_int, metavar="K",
                         help="lle/pca: number of clusters (default: chosen by BIC)")
-    parser.add_argument("--components", type=_positive_int, metavar="D",
+    parser.add_argument("--components", type=positive_int, metavar="D",
                         help="lle/pca: embedding dimension (default 3)")
-    parser.add_argument("--neighbors", type=_positive_int, metavar="N",
+    parser.add_argument("--neighbors", type=positive_int, metavar="N",
                         help="lle: LLE neighbours (default 12); knn: neighbours blended (10)")
-    parser.add_argument("--rbf-centers", type=_positive_int, metavar="M",
+    parser.add_argument("--rbf-centers", type=positive_int, metavar="M",
                         help="lle/pca: RBF centers per cluster at most (default 200)")
-    parser.add_argument("--regularization", type=_non_negative_float, metavar="R",
+    parser.add_argument("--regularization", type=non_negative_float, metavar="R",
                         help="lle/pca: ridge regularization of the RBF weights (default 1e-3)")
     parser.add_argument("--seed", type=int, default=0,
                         help="random seed of methods that use one (default 0)")
@@ -82,39 +82,12 @@ def _register_synthesize(subparsers):
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="OUT.bvh",
                         help="BVH file to write")
     parser.add_argument("--take", metavar="NAME", help="database input: synthesize this take only")
-    parser.add_argument("--smoothing", type=_unit_interval, metavar="S",
+    parser.add_argument("--smoothing", type=unit_interval, metavar="S",
                         help="knn/mean: causal exponential smoothing weight in [0, 1)")
-    parser.add_argument("--history-weight", type=_unit_interval, metavar="W",
+    parser.add_argument("--history-weight", type=unit_interval, metavar="W",
                         help="lle/pca: weight of the quadratic history prediction (default 0.3)")
     parser.add_argument("--force", action="store_true", help="overwrite OUT.bvh if it exists")
     parser.set_defaults(func=run_synthesize)
-
-
-def _positive_int(text):
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer: {text!r}")
-    return value
-
-
-def _non_negative_float(text):
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not 0.0 <= value < float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a non-negative number: {text!r}")
-    return value
-
-
-def _unit_interval(text):
-    value = _non_negative_float(text)
-    if not value < 1.0:
-        raise argparse.ArgumentTypeError(f"must be in [0, 1): {text!r}")
-    return value
 
 
 def training_params(method, args):
@@ -122,15 +95,7 @@ def training_params(method, args):
     from ..modelfile import create_model
 
     known = create_model(method).get_params()
-    params = {}
-    for option, name in TRAIN_OPTIONS.items():
-        value = getattr(args, option)
-        if value is None:
-            continue
-        if name not in known:
-            flag = "--" + option.replace("_", "-")
-            raise MocapError(f"train: {flag} does not apply to --method {method}")
-        params[name] = value
+    params = chosen_options(args, TRAIN_OPTIONS, known, "train", f"--method {method}")
     if "random_state" in known:
         params["random_state"] = args.seed
     return params
@@ -142,7 +107,7 @@ def run_train(args):
     from ..modelfile import save_model
     from ..training import fit_package
 
-    _refuse_overwrite(args.output, args.force)
+    refuse_overwrite(args.output, args.force)
     params = training_params(args.method, args)
     database = load_database(args.database)
     start = time.perf_counter()
@@ -174,7 +139,7 @@ def run_synthesize(args):
     """``synthesize``: sensor CSV or database -> synthesized BVH on the model's skeleton."""
     from ..bvh import write_bvh
 
-    _refuse_overwrite(args.output, args.force)
+    refuse_overwrite(args.output, args.force)
     package, frames, fps, name = _synthesis_input(args)
     if len(frames) == 0:
         raise MocapError(f"{args.sensors}: no sensor frames to synthesize")
@@ -222,16 +187,8 @@ def _database_frames(database, args):
 def _synthesis_options(model, args):
     """Synthesizer keywords from the options; MocapError for one the model's synthesizer lacks."""
     accepted = inspect.signature(model.synthesizer).parameters
-    options = {}
-    for option, keyword in SYNTHESIS_OPTIONS.items():
-        value = getattr(args, option)
-        if value is None:
-            continue
-        if keyword not in accepted:
-            flag = "--" + option.replace("_", "-")
-            raise MocapError(f"synthesize: {flag} does not apply to method {model.method}")
-        options[keyword] = value
-    return options
+    return chosen_options(args, SYNTHESIS_OPTIONS, accepted, "synthesize",
+                          f"method {model.method}")
 
 
 def posed_motion(package, poses, fps, name):

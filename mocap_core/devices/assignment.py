@@ -21,6 +21,7 @@ import json
 from dataclasses import dataclass
 
 from ..errors import DeviceError
+from ..fileio import check_format, parse_json, read_text, write_text
 
 FORMAT = "mocap-sensor-assignment"
 VERSION = 1
@@ -105,16 +106,8 @@ class SensorAssignment:
     @classmethod
     def from_json(cls, text, source="<assignment>"):
         """Parse JSON text; :class:`DeviceError` naming ``source`` and the bad field."""
-        try:
-            document = json.loads(text)
-        except json.JSONDecodeError as error:
-            raise DeviceError(f"{source}: not JSON (line {error.lineno}: {error.msg})") from None
-        if not isinstance(document, dict) or document.get("format") != FORMAT:
-            raise DeviceError(f"{source}: not a sensor assignment (format must be {FORMAT!r})")
-        version = document.get("version")
-        if not isinstance(version, int) or version > VERSION:
-            raise DeviceError(f"{source}: unsupported version {version!r} (this program reads "
-                              f"up to {VERSION})")
+        document = parse_json(text, source, DeviceError)
+        check_format(document, source, DeviceError, "sensor assignment", FORMAT, VERSION)
         sensors = document.get("sensors")
         if not isinstance(sensors, list):
             raise DeviceError(f"{source}: field 'sensors' must be a list")
@@ -123,12 +116,7 @@ class SensorAssignment:
     @classmethod
     def load(cls, path, layout=None):
         """Read ``path``; with ``layout``, also check every sensor exists in it."""
-        try:
-            with open(path, encoding="utf-8") as handle:
-                text = handle.read()
-        except OSError as error:
-            raise DeviceError(f"cannot read sensor assignment {path}: {error}") from error
-        assignment = cls.from_json(text, str(path))
+        assignment = cls.from_json(read_text(path, DeviceError, "sensor assignment"), str(path))
         if layout is not None:
             try:
                 assignment.sensor_index(layout)
@@ -137,9 +125,8 @@ class SensorAssignment:
         return assignment
 
     def save(self, path):
-        """Write the JSON file."""
-        with open(path, "w", encoding="utf-8") as handle:
-            handle.write(self.to_json())
+        """Write the JSON file (safely: see ``fileio.replacing``)."""
+        write_text(path, self.to_json())
 
 
 def _entry(source, index, item):
