@@ -27,6 +27,7 @@ from .errors import MocapError, ModelFileError
 from .fileio import replacing
 from .matching import MotionMatchingModel
 from .model import ManifoldModel
+from .parts import PartsModel
 from .npzfile import header_arrays, read_array, read_header, read_npz, read_skeleton, \
     skeleton_arrays
 from .sensors import SensorLayout
@@ -39,6 +40,7 @@ VERSION = 1
 #: Method name -> model class (``--method``). ``'lle'`` and ``'pca'`` are both
 #: :class:`ManifoldModel`, told apart by its ``embedding`` parameter (see :func:`create_model`).
 METHODS = {
+    "parts": PartsModel,
     "match": MotionMatchingModel,
     "lle": ManifoldModel,
     "pca": ManifoldModel,
@@ -48,8 +50,9 @@ METHODS = {
 }
 
 #: The product's default method (CLI, add-on, demo): temporal motion matching on tilt-aware
-#: features, which beats the paper's model and every baseline on the validation takes (README).
-DEFAULT_METHOD = "match"
+#: features with the lower body matched on its own sensors, the most accurate method on the
+#: validation takes and in cross-validation (README).
+DEFAULT_METHOD = "parts"
 
 #: What a model file is called in error messages.
 NOUN = "model file"

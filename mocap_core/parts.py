@@ -4,12 +4,13 @@ Whole-body matching (:mod:`.matching`) can only output poses the database holds 
 performance that combines a known arm motion with a known leg motion never seen together (dance)
 falls between them. Here the body is split into parts:
 
-- each *limb* (by default the left arm, right arm, left leg and right leg) is driven by its own
-  sensors only (an arm by its forearm and upper-arm sensors, a leg by its shin and thigh
-  sensors): a :class:`~mocap_core.matching.MotionMatchingModel` fitted on those sensor channels
-  and that limb's joints, with its own candidate pool tracking its own place in the database;
-- the *trunk* (every joint in no limb: root, spine, neck, head) comes from a whole-body
-  :class:`~mocap_core.matching.MotionMatchingModel` on all sensors, fitted on those joints;
+- each *limb* is driven by its own sensors only (by default one limb, the lower body: both
+  legs on the shin and thigh sensors; :data:`LEFT_ARM` etc. name the others): a
+  :class:`~mocap_core.matching.MotionMatchingModel` fitted on those sensor channels and that
+  limb's joints, with its own candidate pool tracking its own place in the database;
+- the *trunk* (every joint in no limb: root, spine, neck, head, and by default the arms)
+  comes from a whole-body :class:`~mocap_core.matching.MotionMatchingModel` on all sensors,
+  fitted on those joints;
 
 and each frame's pose assembles the parts' outputs. Everything each part does is the causal
 matcher of :mod:`.matching` (its filter and lead included), so the method is as causal as
@@ -19,15 +20,26 @@ matcher of :mod:`.matching` (its filter and lead included), so the method is as 
 import numpy as np
 
 from .matching import MotionMatchingModel
+from .model import check_training_data
 from .neighbours import StepSynthesizer
 
-#: ``[[sensor indices], [joint indices]]`` per limb for the default sensor layout (left_forearm,
-#: left_upper_arm, right_forearm, right_upper_arm, left_shin, left_thigh, right_shin,
-#: right_thigh) and default joint set (Hips, LeftUpLeg, LeftLeg, LeftFoot, LeftToeBase,
-#: RightUpLeg, RightLeg, RightFoot, RightToeBase, LowerBack, Spine, Spine1, Neck, Neck1, Head,
-#: LeftArm, LeftForeArm, LeftHand, RightArm, RightForeArm, RightHand).
-DEFAULT_LIMBS = [[[0, 1], [15, 16, 17]], [[2, 3], [18, 19, 20]],
-                 [[4, 5], [1, 2, 3, 4]], [[6, 7], [5, 6, 7, 8]]]
+#: Sensor indices of the default layout (left_forearm, left_upper_arm, right_forearm,
+#: right_upper_arm, left_shin, left_thigh, right_shin, right_thigh) and joint indices of the
+#: default joint set (Hips, LeftUpLeg, LeftLeg, LeftFoot, LeftToeBase, RightUpLeg, RightLeg,
+#: RightFoot, RightToeBase, LowerBack, Spine, Spine1, Neck, Neck1, Head, LeftArm, LeftForeArm,
+#: LeftHand, RightArm, RightForeArm, RightHand).
+LEFT_ARM = [[0, 1], [15, 16, 17]]
+RIGHT_ARM = [[2, 3], [18, 19, 20]]
+LEFT_LEG = [[4, 5], [1, 2, 3, 4]]
+RIGHT_LEG = [[6, 7], [5, 6, 7, 8]]
+LOWER_BODY = [[4, 5, 6, 7], [1, 2, 3, 4, 5, 6, 7, 8]]
+#: The default ``limbs``: one part, both legs on the four leg sensors; the trunk and the arms
+#: come from the whole-body match. Measured (body error, deg; ``scripts/tune_methods.py``): on
+#: the validation takes 13.43 (``match`` 14.49), in 5-fold cross-validation 14.59 (``match``
+#: 15.64). Each leg alone (15.02 in cross-validation), each arm on its own two sensors
+#: (upper arms up to 6 deg worse) and the other sensors at a small weight
+#: (``context_weight``) all measured worse.
+DEFAULT_LIMBS = [LOWER_BODY]
 
 
 class PartsModel:
@@ -36,7 +48,9 @@ class PartsModel:
     ``limbs``: ``[[sensor indices], [joint indices]]`` per limb (sensor ``s`` is channels
     ``3s .. 3s+2`` of ``c``; joint ``k`` is columns ``4k .. 4k+3`` of ``q``), no joint in two
     limbs; ``body_params`` and ``limb_params``: :class:`~mocap_core.matching.MotionMatchingModel`
-    parameters (dicts, ``None``: its defaults) of the trunk and of every limb.
+    parameters (dicts, ``None``: its defaults) of the trunk and of every limb;
+    ``context_weight``: 0 (each limb reads its own sensors only) or the weight of the other
+    sensors' features in each limb's match (the limb's own sensors weigh 1).
     Learned: ``body_`` (the trunk's fitted model, all channels, the joints in no limb) and
     ``limbs_`` (one fitted model per limb, its channels and joints); ``trunk_joints_ (J,)``
     int64 the joints in no limb; ``n_channels_``; ``n_outputs_``.
@@ -75,7 +89,7 @@ class PartsModel:
     def fit(self, c, q, takes=None):
         """Learn from sensor frames ``c (n, C) float32 g`` and poses ``q (n, 4K)``; ``takes
         (n,)`` int take ids (``None``: one take), as :meth:`MotionMatchingModel.fit`."""
-        c, q = np.asarray(c), np.asarray(q)
+        c, q = check_training_data(c, q)
         self.n_channels_ = c.shape[1]
         self.n_outputs_ = q.shape[1]
         spec = self.limb_spec()
@@ -166,13 +180,14 @@ class PartsSynthesizer(StepSynthesizer):
             part.reset()
 
     def step(self, c):
-        """One sensor frame ``c (C,) g`` -> pose ``(4K,) float64`` unit quaternions."""
+        """One sensor frame ``c (C,) g`` -> pose ``(4K,) float64`` unit quaternions (each
+        part's output is already renormalized and in its previous output's hemisphere)."""
         c = self.check_frame(c)
         pose = np.empty(self.model.n_outputs_)
         pose[self._trunk_columns] = self.parts[0].step(c)
         for (channels, columns), part in zip(self._limbs, self.parts[1:]):
             pose[columns] = part.step(c[channels])
-        return self._finish(pose)
+        return pose
 
 
 def _channels(sensors):

@@ -24,7 +24,7 @@ Usage::
     python scripts/tune_methods.py --benchmark [--cache DIR]
 
 ``--cache`` keeps the simulated training databases between runs. ``--benchmark`` fits the
-default ``match`` model on every embedded take and prints its per-frame cost.
+default ``match`` and ``parts`` models on every embedded take and prints their per-frame cost.
 """
 
 import argparse
@@ -42,6 +42,7 @@ from mocap_core.evaluation import (body_angle_error, joint_angle_error, load_tes
                                    third_difference_norms)
 from mocap_core.matching import MotionMatchingModel
 from mocap_core.model import ManifoldModel
+from mocap_core.parts import LEFT_ARM, LEFT_LEG, LOWER_BODY, RIGHT_ARM, RIGHT_LEG, PartsModel
 from mocap_core.windowed import WindowedKNNModel
 
 MAX_LAG = 8
@@ -54,9 +55,16 @@ def variants(grid):
            ("wknn w=5", WindowedKNNModel()),
            ("wknn w=5 smoothing=0.7", WindowedKNNModel(smoothing=0.7)),
            ("wknn w=5 smoothing=0.5x3", WindowedKNNModel(smoothing=0.5, smoothing_passes=3)),
-           ("match default", MotionMatchingModel())]
+           ("match default", MotionMatchingModel()), ("parts default", PartsModel())]
     if grid == "quick":
         return out
+    out += [("parts legs apart", PartsModel(limbs=[LEFT_LEG, RIGHT_LEG])),
+            ("parts legs + arms apart", PartsModel(limbs=[LEFT_ARM, RIGHT_ARM, LEFT_LEG,
+                                                         RIGHT_LEG])),
+            ("parts lower + arms", PartsModel(limbs=[LOWER_BODY, LEFT_ARM, RIGHT_ARM])),
+            ("parts context_weight=0.2", PartsModel(context_weight=0.2)),
+            ("parts body n_blend=10", PartsModel(body_params={"n_blend": 10})),
+            ("parts limb raw_scale=0.5", PartsModel(limb_params={"raw_scale": 0.5}))]
     base = MotionMatchingModel().get_params()
     grid_points = {
         "smoothing": [0.0, 0.7],
@@ -160,12 +168,19 @@ def summary(parts):
 
 
 def benchmark(cache):
-    """Fit the default ``match`` model on every embedded take; print per-frame step cost."""
+    """Fit the default ``match`` and ``parts`` models on every embedded take; print per-frame
+    step cost."""
     from mocap_core.data import default_takes
 
     database = cached_database(cache, "all-db", default_takes())
-    model = MotionMatchingModel().fit(database.c, database.q, database.take)
     sets = held_out_sets(database, split_take_paths(("validation",)), [4242])
+    for model in (MotionMatchingModel(), PartsModel()):
+        benchmark_model(model.fit(database.c, database.q, database.take), database, sets)
+
+
+def benchmark_model(model, database, sets):
+    """Print the per-frame step cost of a fitted ``model`` on held-out ``sets``, numpy search
+    and kd-tree search."""
     for use_kdtree in (False, True):
         synthesizer = model.synthesizer(use_kdtree=use_kdtree)
         times = []
@@ -176,8 +191,8 @@ def benchmark(cache):
                 synthesizer.step(frame)
                 times.append(1e3 * (time.perf_counter() - start))
         times = np.asarray(times)
-        print(f"match on {database.n_frames} frames ({database.n_takes} takes), search "
-              f"{model.neighbour_index(use_kdtree).backend}: step median {np.median(times):.3f} "
+        print(f"{model.method} on {database.n_frames} frames ({database.n_takes} takes), search "
+              f"{'kdtree' if use_kdtree else 'numpy'}: step median {np.median(times):.3f} "
               f"ms, p99 {np.percentile(times, 99):.3f} ms over {len(times)} frames")
 
 
@@ -191,7 +206,8 @@ def main(argv=None):
     parser.add_argument("--cache", help="folder to keep the training database in")
     parser.add_argument("--only", help="run only variants whose label contains this")
     parser.add_argument("--benchmark", action="store_true",
-                        help="per-frame cost of the default match model on all embedded takes")
+                        help="per-frame cost of the default match and parts models on all "
+                             "embedded takes")
     args = parser.parse_args(argv)
     if args.benchmark:
         benchmark(args.cache)

@@ -40,7 +40,8 @@ def _register_train(subparsers):
     parser = subparsers.add_parser(
         "train", help="fit a model on a motion database and write the model file",
         description="Fit a model (sensor frame -> pose) on every frame of a database and write "
-        "it as a model file. Methods: match (the default: temporal motion matching on "
+        "it as a model file. Methods: parts (the default: motion matching with the lower "
+        "body matched on the leg sensors alone), match (temporal motion matching on "
         "tilt-aware sensor features), wknn (nearest neighbours on a window of recent sensor "
         "frames), lle (the paper's model: LLE of the poses, Gaussian "
         "mixture clusters, one Gaussian RBF network per cluster), pca (the same with PCA, the "

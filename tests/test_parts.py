@@ -1,0 +1,138 @@
+"""Part-based motion matching: parts follow their own takes, partition the joints, state, files."""
+
+import io
+
+import numpy as np
+import pytest
+
+from mocap_core import quat
+from mocap_core.matching import MotionMatchingModel
+from mocap_core.parts import PartsModel
+from model_data import synthetic_data
+
+TAKE_FRAMES = (300, 300)
+#: Synthetic sensor s rides on joint s (8 joints, 8 sensors): limb 0 is joints 0-1 on sensors
+#: 0-1, limb 1 joints 2-5 on sensors 2-5; joints 6-7 are the trunk.
+LIMBS = [[[0, 1], [0, 1]], [[2, 3, 4, 5], [2, 3, 4, 5]]]
+EXACT = {"lead": 0, "n_components": None}
+
+
+@pytest.fixture(scope="module")
+def database():
+    """Two synthetic takes of 8 joints and 8 sensors: ``(c, q, takes)``."""
+    parts = [synthetic_data(n_frames=n, n_joints=8, seed=seed)
+             for seed, n in enumerate(TAKE_FRAMES)]
+    c = np.concatenate([p[0] for p in parts])
+    q = np.concatenate([p[1] for p in parts])
+    takes = np.repeat(np.arange(len(TAKE_FRAMES)), TAKE_FRAMES)
+    return c, q, takes
+
+
+@pytest.fixture(scope="module")
+def model(database):
+    c, q, takes = database
+    return PartsModel(limbs=LIMBS, body_params=EXACT, limb_params=EXACT).fit(c, q, takes)
+
+
+def angle_deg(a, b):
+    return np.degrees(quat.angle_between(a.reshape(len(a), -1, 4), b.reshape(len(b), -1, 4)))
+
+
+def test_parts_partition_the_joints(model):
+    limb_joints = [joint for _, joints in LIMBS for joint in joints]
+    np.testing.assert_array_equal(model.trunk_joints_, [6, 7])
+    assert sorted(limb_joints + model.trunk_joints_.tolist()) == list(range(8))
+    columns = np.concatenate([model.trunk_joints_ * 4 + k for k in range(4)]
+                             + [columns for _, columns in model.limb_columns()])
+    assert sorted(columns.tolist()) == list(range(32))
+    assert model.body_.n_outputs_ == 8 and model.body_.n_channels_ == 24
+    assert [(limb.n_channels_, limb.n_outputs_) for limb in model.limbs_] == [(6, 8), (12, 16)]
+
+
+def test_bad_limbs_are_refused(database):
+    c, q, takes = database
+    for limbs, message in [([[[0], [1]], [[2], [1, 2]]], "already in another limb"),
+                           ([[[0], [0, 1, 2, 3, 4, 5, 6, 7]]], "none left for the trunk"),
+                           ([[[8], [0]]], "sensor indices"), ([[[0], [9]]], "joint indices")]:
+        with pytest.raises(ValueError, match=message):
+            PartsModel(limbs=limbs).fit(c[:60], q[:60])
+    with pytest.raises(ValueError, match="expected c"):
+        PartsModel(limbs=LIMBS).fit(c[:60], q[:59])
+
+
+def test_take_played_back_is_matched_to_itself_per_part(model, database):
+    c, q, _ = database
+    first, last = TAKE_FRAMES[0], sum(TAKE_FRAMES) - 1
+    synthesizer = model.synthesizer(smoothing=0.0)
+    for t in range(first, last + 1):
+        pose = synthesizer.step(c[t])
+        assert [part.candidates[0] for part in synthesizer.parts] == [t, t, t]
+        assert angle_deg(pose[None], q[t:t + 1]).max() < 1e-3
+
+
+def test_limbs_follow_different_takes_at_once(model, database):
+    """Limb 0's sensors play take 0, every other sensor take 1: each limb shows its own take,
+    a combination no database frame holds (whole-body matching cannot produce it)."""
+    c, q, takes = database
+    n = TAKE_FRAMES[0]
+    mixed = c[n:2 * n].copy()
+    mixed[:, :6] = c[:n, :6]
+    out = model.synthesizer(smoothing=0.0).run(mixed)
+    assert angle_deg(out[:, :8], q[:n, :8]).max() < 1e-3
+    assert angle_deg(out[:, 8:24], q[n:2 * n, 8:24]).max() < 1e-3
+    whole = MotionMatchingModel(**EXACT).fit(c, q, takes).synthesizer(smoothing=0.0).run(mixed)
+    assert angle_deg(whole[:, :8], q[:n, :8]).mean() > 10.0
+
+
+def test_step_loop_equals_run_and_predict(model, database):
+    c, _, takes = database
+    frames = c[100:220] + np.random.default_rng(1).normal(scale=0.05, size=(120, 24))
+    loop = model.synthesizer()
+    stepped = np.array([loop.step(frame) for frame in frames])
+    np.testing.assert_array_equal(model.synthesizer().run(frames), stepped)
+    np.testing.assert_array_equal(model.predict(frames),
+                                  model.synthesizer(smoothing=0.0).run(frames))
+    both = model.predict(c[200:400], takes[200:400])
+    np.testing.assert_array_equal(both[100:], model.predict(c[300:400]))
+    loop.reset()
+    np.testing.assert_array_equal(np.array([loop.step(frame) for frame in frames]), stepped)
+
+
+def test_model_arrays_round_trip_through_npz(model, database):
+    c, _, _ = database
+    buffer = io.BytesIO()
+    np.savez(buffer, **model.to_arrays())
+    buffer.seek(0)
+    with np.load(buffer, allow_pickle=False) as stored:
+        arrays = {name: stored[name] for name in stored.files}
+    assert all(a.dtype.kind in "fiu" for a in arrays.values())
+    loaded = PartsModel.from_arrays(arrays, model.get_params())
+    frames = c[:120]
+    np.testing.assert_array_equal(loaded.synthesizer().run(frames), model.synthesizer().run(frames))
+    assert loaded.get_params() == model.get_params()
+    np.testing.assert_array_equal(loaded.trunk_joints_, model.trunk_joints_)
+    with pytest.raises(ValueError, match="limb 1"):
+        PartsModel.from_arrays(arrays, {**model.get_params(), "limbs": [LIMBS[0], [[2], [2]]]})
+
+
+def test_context_weight_lets_each_limb_read_every_sensor(database):
+    c, q, takes = database
+    model = PartsModel(limbs=LIMBS, context_weight=0.25).fit(c, q, takes)
+    assert [limb.n_channels_ for limb in model.limbs_] == [24, 24]
+    assert model.limbs_[0].sensor_weights == [1.0, 1.0] + [0.25] * 6
+    assert model.synthesizer().run(c[:30]).shape == (30, 32)
+
+
+def test_sensor_weights_of_matching(database):
+    """All-ones weights change nothing; a zero weight makes the matcher ignore that sensor."""
+    c, q, takes = database
+    frames = c[50:150]
+    plain = MotionMatchingModel(n_components=16).fit(c, q, takes).predict(frames)
+    ones = MotionMatchingModel(n_components=16, sensor_weights=[1.0] * 8).fit(c, q, takes)
+    np.testing.assert_allclose(ones.predict(frames), plain, atol=1e-6)
+    deaf = MotionMatchingModel(sensor_weights=[0.0] + [1.0] * 7).fit(c, q, takes)
+    shaken = frames.copy()
+    shaken[:, :3] = np.random.default_rng(2).normal(size=(100, 3))
+    np.testing.assert_array_equal(deaf.predict(shaken), deaf.predict(frames))
+    with pytest.raises(ValueError, match="sensor_weights"):
+        MotionMatchingModel(sensor_weights=[1.0] * 7).fit(c, q, takes)
