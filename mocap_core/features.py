@@ -135,9 +135,10 @@ class FilterState:
         self.last = x
         b, a = self.b, self.a
         if self.z is None:
-            self.z = np.stack([(b[1] + b[2] - a[1] - a[2]) * x, (b[2] - a[2]) * x])
-        y = b[0] * x + self.z[0]
-        self.z = np.stack([b[1] * x - a[1] * y + self.z[1], b[2] * x - a[2] * y])
+            self.z = ((b[1] + b[2] - a[1] - a[2]) * x, (b[2] - a[2]) * x)
+        z0, z1 = self.z
+        y = b[0] * x + z0
+        self.z = (b[1] * x - a[1] * y + z1, b[2] * x - a[2] * y)
         return y
 
 
@@ -170,6 +171,7 @@ class WindowBuffer:
         self.window = int(window)
         self.stride = int(stride)
         self._length = (self.window - 1) * self.stride + 1
+        self._offsets = self.stride * np.arange(self.window)
         self._ring = None
         self._pos = 0
 
@@ -180,7 +182,7 @@ class WindowBuffer:
                                    axis=0)
         self._pos = (self._pos + 1) % self._length
         self._ring[self._pos] = frame
-        rows = (self._pos - self.stride * np.arange(self.window)) % self._length
+        rows = (self._pos - self._offsets) % self._length
         return self._ring[rows].reshape(-1)
 
 

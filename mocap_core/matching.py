@@ -225,7 +225,7 @@ class MatchingSynthesizer(StepSynthesizer):
         model = self.model
         advanced = model.next_[self.candidates]
         advanced = advanced[advanced >= 0]
-        fresh, _ = self._index.query(z, model.n_fresh)
+        fresh, _ = self._index.query(z, model.n_fresh, near=advanced)
         pool = np.union1d(advanced, fresh)
         costs = self._trajectory_costs(pool)
         keep = np.lexsort((pool, costs))[:model.n_candidates]

@@ -11,7 +11,8 @@ identical neighbours unless more than ``SHORTLIST_EXTRA`` rows tie at the k-th d
 
 import numpy as np
 
-from .synthesis import Synthesizer, align_pose, joint_quaternions
+from . import quat
+from .synthesis import Synthesizer, joint_quaternions
 
 #: Extra rows shortlisted beyond k before the exact float64 ranking.
 SHORTLIST_EXTRA = 4
@@ -24,6 +25,8 @@ class NeighbourIndex:
 
     ``use_kdtree``: build a scipy ``cKDTree`` if scipy is importable (else brute force in numpy,
     identical results). ``backend`` says which one is in use (``"kdtree"`` or ``"numpy"``).
+    The numpy path shortlists every row whose float32 score ``|p|^2 - 2 p.x`` is at most the
+    ``(k + SHORTLIST_EXTRA)``-th smallest (ties included), then ranks the shortlist exactly.
     """
 
     def __init__(self, points, use_kdtree=False):
@@ -31,17 +34,23 @@ class NeighbourIndex:
         if self.points.ndim != 2 or len(self.points) == 0:
             raise ValueError(f"expected a non-empty (n, d) array of points, "
                              f"got {self.points.shape}")
-        self._points32 = self.points.astype(np.float32)
-        self._sq_norms = np.einsum("ij,ij->i", self._points32, self._points32)
+        points32 = self.points.astype(np.float32)
+        self._sq_norms = np.einsum("ij,ij->i", points32, points32)
+        # -2 p (exact scaling): the scores need one product and one sum.
+        self._minus2_points32 = -2.0 * points32
         self._tree = _kdtree(self.points) if use_kdtree else None
         self.backend = "numpy" if self._tree is None else "kdtree"
 
     def __len__(self):
         return len(self.points)
 
-    def query(self, x, k):
+    def query(self, x, k, near=None):
         """``(indices (k,) int64, distances (k,) float64)`` of the k rows nearest ``x (d,)``,
-        nearest first (``k`` is capped at the number of points)."""
+        nearest first (``k`` is capped at the number of points).
+
+        ``near``: optional rows ``(r,) int64`` likely close to ``x`` (e.g. last frame's matches
+        moved on); they only narrow the numpy search, the result is the same without them.
+        """
         k = min(int(k), len(self.points))
         m = min(k + SHORTLIST_EXTRA, len(self.points))
         x = np.asarray(x, dtype=np.float64)
@@ -49,8 +58,9 @@ class NeighbourIndex:
             _, shortlist = self._tree.query(x, k=m)
             shortlist = np.atleast_1d(shortlist)
         else:
-            scores = self._sq_norms - 2.0 * (self._points32 @ x.astype(np.float32))
-            shortlist = _smallest(scores, m)
+            scores = self._minus2_points32 @ x.astype(np.float32)
+            scores += self._sq_norms
+            shortlist = _smallest_with_ties(scores, m, near)
         return self._rank(x, shortlist, k)
 
     def query_many(self, queries, k):
@@ -67,8 +77,9 @@ class NeighbourIndex:
                 _, shortlists = self._tree.query(block, k=m)
                 shortlists = shortlists.reshape(len(block), m)
             else:
-                scores = self._sq_norms - 2.0 * (block.astype(np.float32) @ self._points32.T)
-                shortlists = _smallest(scores, m)
+                scores = block.astype(np.float32) @ self._minus2_points32.T
+                scores += self._sq_norms
+                shortlists = [_smallest_with_ties(row, m) for row in scores]
             for i, (x, shortlist) in enumerate(zip(block, shortlists)):
                 indices[start + i], distances[start + i] = self._rank(x, shortlist, k)
         return indices, distances
@@ -112,13 +123,27 @@ def _kdtree(points):
     return cKDTree(points)
 
 
-def _smallest(scores, m):
-    """Indices ``(..., m)`` of the ``m`` smallest entries along the last axis of ``scores
-    (..., n)``, in no particular order."""
-    n = scores.shape[-1]
+def _smallest_with_ties(scores, m, near=None):
+    """Rows ``(>= m,) int64`` of every entry of ``scores (n,)`` at most its m-th smallest value
+    (all of them if ``m >= n``), ascending.
+
+    ``near`` (optional rows): when at least m rows score at most the m-th smallest of
+    ``scores[near]``, only those rows are partitioned (same answer, fewer numbers to sort).
+    """
+    n = len(scores)
     if m >= n:
-        return np.broadcast_to(np.arange(n), scores.shape)
-    return np.argpartition(scores, m - 1, axis=-1)[..., :m]
+        return np.arange(n)
+    rows = None
+    if near is not None and len(near) >= m:
+        rows = np.flatnonzero(scores <= np.partition(scores[near], m - 1)[m - 1])
+        if len(rows) < m:
+            rows = None
+    if rows is None:
+        return np.flatnonzero(scores <= np.partition(scores, m - 1)[m - 1])
+    if len(rows) == m:
+        return rows
+    shortlisted = scores[rows]
+    return rows[shortlisted <= np.partition(shortlisted, m - 1)[m - 1]]
 
 
 def blend_poses(poses, weights, reference=None):
@@ -134,7 +159,7 @@ def blend_poses(poses, weights, reference=None):
     signs = np.where(np.einsum("...mkc,...kc->...mk", joints, ref) < 0.0, -1.0, 1.0)
     weights = np.asarray(weights, dtype=np.float64)
     blended = np.einsum("...m,...mk,...mkc->...kc", weights, signs, joints)
-    norms = np.linalg.norm(blended, axis=-1, keepdims=True)
+    norms = quat.norms(blended)
     blended = np.where(norms > 1e-12, blended / np.maximum(norms, 1e-12), ref)
     return blended.reshape(blended.shape[:-2] + (-1,))
 
@@ -170,11 +195,13 @@ class PoseFilter:
         x = np.asarray(pose, dtype=np.float64)
         if self.smoothing == 0.0:
             return x
+        joints = joint_quaternions(x)
+        keep = 1.0 - self.smoothing
         for k, previous in enumerate(self._stages):
             if previous is not None:
-                x = (1.0 - self.smoothing) * align_pose(x, previous) + self.smoothing * previous
-            self._stages[k] = x
-        return x
+                joints = keep * quat.align_to(joints, previous) + self.smoothing * previous
+            self._stages[k] = joints
+        return joints.reshape(x.shape)
 
 
 class StepSynthesizer(Synthesizer):

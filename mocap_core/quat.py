@@ -44,10 +44,16 @@ def conjugate(q):
 def normalize(q):
     """Scale each quaternion to unit length: ``(..., 4)``. A zero quaternion raises ValueError."""
     q = np.asarray(q, dtype=np.float64)
-    norm = np.linalg.norm(q, axis=-1, keepdims=True)
-    if np.any(norm == 0.0) or not np.all(np.isfinite(norm)):
+    norm = norms(q)
+    if norm.size and not (norm.min() > 0.0 and np.isfinite(norm.max())):
         raise ValueError("cannot normalize a zero or non-finite quaternion")
     return q / norm
+
+
+def norms(q):
+    """Euclidean length of each ``q (..., 4)`` -> ``(..., 1)`` float64 (as ``np.linalg.norm``
+    along the last axis, with fewer Python calls)."""
+    return np.sqrt(np.add.reduce(q * q, axis=-1, keepdims=True))
 
 
 def rotate(q, v):
@@ -78,7 +84,7 @@ def make_continuous(q):
 def align_to(q, reference):
     """Flip each ``q (..., 4)`` into the hemisphere of ``reference`` (broadcast): ``(..., 4)``."""
     q = np.asarray(q, dtype=np.float64)
-    dots = np.sum(q * np.asarray(reference, dtype=np.float64), axis=-1, keepdims=True)
+    dots = np.add.reduce(q * np.asarray(reference, dtype=np.float64), axis=-1, keepdims=True)
     return np.where(dots < 0.0, -q, q)
 
 

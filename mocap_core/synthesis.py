@@ -135,11 +135,11 @@ class Synthesizer:
 
     def _finish(self, pose):
         """Renormalize each joint, align to the previous output, remember it; ``(4K,)``."""
-        pose = normalize_pose(pose)
+        joints = quat.normalize(joint_quaternions(pose))
         if self._previous is not None:
-            pose = align_pose(pose, self._previous)
-        self._previous = pose
-        return pose.copy()
+            joints = quat.align_to(joints, joint_quaternions(self._previous))
+        self._previous = joints.reshape(np.shape(pose))
+        return self._previous.copy()
 
 
 class FrameSynthesizer(Synthesizer):
