@@ -208,11 +208,20 @@ class MatchingSynthesizer(StepSynthesizer):
 
     def step(self, c):
         """One sensor frame ``c (C,) g`` -> pose ``(4K,) float64`` unit quaternions."""
-        c = self.check_frame(c)
+        return self._finish(self.filter(self.blended(self.check_frame(c))))
+
+    def blended(self, c):
+        """Advance the pool by sensor frame ``c (C,) g`` -> the blended pose ``(4K,) float64``
+        before the exponential filter and the renormalization (``step`` without its end)."""
         z = (self._features.step(c) - self.model.feature_mean_) @ self.model.projection_
         self._remember(z)
         self._update_pool(z)
-        return self._finish(self.filter(self._blend()))
+        return self._blend()
+
+    def follow(self, pose):
+        """Take ``pose (4K,)`` (unit, float64) as the last output: the next blend's hemisphere
+        reference, as after a ``step`` that returned it."""
+        self._previous = pose
 
     def _remember(self, z):
         """Shift the input window history (newest first) and add ``z``."""
@@ -226,7 +235,7 @@ class MatchingSynthesizer(StepSynthesizer):
         advanced = model.next_[self.candidates]
         advanced = advanced[advanced >= 0]
         fresh, _ = self._index.query(z, model.n_fresh, near=advanced)
-        pool = np.union1d(advanced, fresh)
+        pool = np.unique(np.concatenate((advanced, fresh)))
         costs = self._trajectory_costs(pool)
         keep = np.lexsort((pool, costs))[:model.n_candidates]
         self.candidates = pool[keep]

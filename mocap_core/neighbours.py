@@ -6,7 +6,9 @@ Numpy only at runtime; scipy's ``cKDTree`` is used when importable and asked for
 way to the same answer (faster in few dimensions; in the 40 to 120 dimensions of the models
 here the numpy brute force measured faster): both paths shortlist a few extra rows, then rank
 the shortlist by the same float64 distances (ties broken by row index), so they return
-identical neighbours unless more than ``SHORTLIST_EXTRA`` rows tie at the k-th distance.
+identical neighbours unless more than ``SHORTLIST_EXTRA`` rows tie at the k-th distance (the
+numpy path keeps every row tied at its shortlist's last float32 score, so its answer does not
+depend on how a partition orders ties).
 """
 
 import numpy as np
@@ -124,26 +126,25 @@ def _kdtree(points):
 
 
 def _smallest_with_ties(scores, m, near=None):
-    """Rows ``(>= m,) int64`` of every entry of ``scores (n,)`` at most its m-th smallest value
-    (all of them if ``m >= n``), ascending.
+    """Rows ``(>= m,) int64``, ascending, of every entry of ``scores (n,)`` at most its m-th
+    smallest value (all rows if ``m >= n``).
 
-    ``near`` (optional rows): when at least m rows score at most the m-th smallest of
-    ``scores[near]``, only those rows are partitioned (same answer, fewer numbers to sort).
+    ``near`` (optional rows): the m-th smallest of ``scores[near]`` bounds the answer; when at
+    least m rows lie under that bound, only they are partitioned (same answer, less work).
     """
     n = len(scores)
     if m >= n:
         return np.arange(n)
-    rows = None
     if near is not None and len(near) >= m:
-        rows = np.flatnonzero(scores <= np.partition(scores[near], m - 1)[m - 1])
-        if len(rows) < m:
-            rows = None
-    if rows is None:
-        return np.flatnonzero(scores <= np.partition(scores, m - 1)[m - 1])
-    if len(rows) == m:
-        return rows
-    shortlisted = scores[rows]
-    return rows[shortlisted <= np.partition(shortlisted, m - 1)[m - 1]]
+        rows = np.flatnonzero(scores <= _kth_smallest(scores[near], m))
+        if len(rows) >= m:
+            return rows[scores[rows] <= _kth_smallest(scores[rows], m)]
+    return np.flatnonzero(scores <= _kth_smallest(scores, m))
+
+
+def _kth_smallest(values, k):
+    """The k-th smallest entry of ``values (n,)`` (``1 <= k <= n``)."""
+    return np.partition(values, k - 1)[k - 1]
 
 
 def blend_poses(poses, weights, reference=None):
@@ -158,9 +159,12 @@ def blend_poses(poses, weights, reference=None):
     ref = joints[..., 0, :, :] if reference is None else joint_quaternions(reference)
     signs = np.where(np.einsum("...mkc,...kc->...mk", joints, ref) < 0.0, -1.0, 1.0)
     weights = np.asarray(weights, dtype=np.float64)
-    blended = np.einsum("...m,...mk,...mkc->...kc", weights, signs, joints)
+    blended = np.einsum("...mk,...mkc->...kc", weights[..., None] * signs, joints)
     norms = quat.norms(blended)
-    blended = np.where(norms > 1e-12, blended / np.maximum(norms, 1e-12), ref)
+    if norms.size and norms.min() > 1e-12:
+        blended = blended / norms
+    else:
+        blended = np.where(norms > 1e-12, blended / np.maximum(norms, 1e-12), ref)
     return blended.reshape(blended.shape[:-2] + (-1,))
 
 

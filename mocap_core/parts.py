@@ -21,7 +21,7 @@ import numpy as np
 
 from .matching import MotionMatchingModel
 from .model import check_training_data
-from .neighbours import StepSynthesizer
+from .neighbours import PoseFilter, StepSynthesizer
 
 #: Sensor indices of the default layout (left_forearm, left_upper_arm, right_forearm,
 #: right_upper_arm, left_shin, left_thigh, right_shin, right_thigh) and joint indices of the
@@ -164,7 +164,9 @@ class PartsSynthesizer(StepSynthesizer):
 
     ``smoothing``: every part's exponential filter weight (``None``: each part model's);
     ``use_kdtree`` as for ``MatchingSynthesizer``. ``parts`` lists the trunk's synthesizer,
-    then the limbs'.
+    then the limbs'. When every part has the same filter, the parts' blends are assembled first
+    and filtered and renormalized once, as one pose (``filter``; the same numbers, as both act
+    joint by joint); otherwise ``filter`` is None and each part finishes its own output.
     """
 
     def __init__(self, model, smoothing=None, use_kdtree=False):
@@ -172,22 +174,39 @@ class PartsSynthesizer(StepSynthesizer):
         self._limbs = model.limb_columns()
         self.parts = [part.synthesizer(smoothing=smoothing, use_kdtree=use_kdtree)
                       for part in [model.body_] + model.limbs_]
+        self._part_columns = [self._trunk_columns] + [columns for _, columns in self._limbs]
+        self._part_channels = [None] + [channels for channels, _ in self._limbs]
+        filters = {(part.filter.smoothing, part.filter.passes) for part in self.parts}
+        self.filter = PoseFilter(*filters.pop()) if len(filters) == 1 else None
         super().__init__(model)
 
     def reset(self):
         super().reset()
         for part in self.parts:
             part.reset()
+        if self.filter is not None:
+            self.filter.reset()
 
     def step(self, c):
         """One sensor frame ``c (C,) g`` -> pose ``(4K,) float64`` unit quaternions (each
-        part's output is already renormalized and in its previous output's hemisphere)."""
+        joint renormalized and in its previous output's hemisphere)."""
         c = self.check_frame(c)
         pose = np.empty(self.model.n_outputs_)
-        pose[self._trunk_columns] = self.parts[0].step(c)
-        for (channels, columns), part in zip(self._limbs, self.parts[1:]):
-            pose[columns] = part.step(c[channels])
+        if self.filter is None:
+            for part, channels, columns in self._each_part():
+                pose[columns] = part.step(c if channels is None else c[channels])
+            return pose
+        for part, channels, columns in self._each_part():
+            pose[columns] = part.blended(c if channels is None else c[channels])
+        pose = self._finish(self.filter(pose))
+        for part, _, columns in self._each_part():
+            part.follow(pose[columns])
         return pose
+
+    def _each_part(self):
+        """``(synthesizer, sensor channels (3 s,) or None for all, pose columns (4 j,))`` per
+        part, the trunk first."""
+        return zip(self.parts, self._part_channels, self._part_columns)
 
 
 def _channels(sensors):
