@@ -35,3 +35,17 @@ def synthetic_data(n_frames=600, n_joints=4, n_sensors=8, noise_g=0.01, seed=0, 
     c = c + rng.normal(scale=noise_g, size=c.shape)
     return (c.reshape(n_frames, -1).astype(np.float32),
             q.reshape(n_frames, -1).astype(np.float32))
+
+
+def npz_round_trip(model):
+    """``model`` rebuilt from its ``to_arrays()`` written to and read from an in-memory ``.npz``
+    (``allow_pickle=False``), as the model file stores it; asserts the arrays are plain numbers."""
+    import io
+
+    buffer = io.BytesIO()
+    np.savez(buffer, **model.to_arrays())
+    buffer.seek(0)
+    with np.load(buffer, allow_pickle=False) as stored:
+        arrays = {name: stored[name] for name in stored.files}
+    assert all(a.dtype.kind in "fiu" for a in arrays.values())
+    return type(model).from_arrays(arrays, model.get_params()), arrays

@@ -1,14 +1,12 @@
 """Temporal motion matching: a database take played back is matched to itself, state and files."""
 
-import io
-
 import numpy as np
 import pytest
 
 from mocap_core import quat
 from mocap_core.matching import MotionMatchingModel
 from mocap_core.neighbours import NeighbourIndex, blend_poses
-from model_data import synthetic_data
+from model_data import npz_round_trip, synthetic_data
 
 TAKE_FRAMES = (300, 240, 360)
 
@@ -102,13 +100,7 @@ def test_kdtree_and_numpy_search_give_identical_output(model, database):
 
 def test_model_arrays_round_trip_through_npz(model, database):
     c, _, _ = database
-    buffer = io.BytesIO()
-    np.savez(buffer, **model.to_arrays())
-    buffer.seek(0)
-    with np.load(buffer, allow_pickle=False) as stored:
-        arrays = {name: stored[name] for name in stored.files}
-    assert all(a.dtype.kind in "fiu" for a in arrays.values())
-    loaded = MotionMatchingModel.from_arrays(arrays, model.get_params())
+    loaded, _ = npz_round_trip(model)
     frames = c[:120]
     np.testing.assert_array_equal(loaded.synthesizer().run(frames), model.synthesizer().run(frames))
     assert loaded.get_params() == model.get_params()

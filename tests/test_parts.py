@@ -1,14 +1,12 @@
 """Part-based motion matching: parts follow their own takes, partition the joints, state, files."""
 
-import io
-
 import numpy as np
 import pytest
 
 from mocap_core import quat
 from mocap_core.matching import MotionMatchingModel
 from mocap_core.parts import PartsModel
-from model_data import synthetic_data
+from model_data import npz_round_trip, synthetic_data
 
 TAKE_FRAMES = (300, 300)
 #: Synthetic sensor s rides on joint s (8 joints, 8 sensors): limb 0 is joints 0-1 on sensors
@@ -100,13 +98,7 @@ def test_step_loop_equals_run_and_predict(model, database):
 
 def test_model_arrays_round_trip_through_npz(model, database):
     c, _, _ = database
-    buffer = io.BytesIO()
-    np.savez(buffer, **model.to_arrays())
-    buffer.seek(0)
-    with np.load(buffer, allow_pickle=False) as stored:
-        arrays = {name: stored[name] for name in stored.files}
-    assert all(a.dtype.kind in "fiu" for a in arrays.values())
-    loaded = PartsModel.from_arrays(arrays, model.get_params())
+    loaded, arrays = npz_round_trip(model)
     frames = c[:120]
     np.testing.assert_array_equal(loaded.synthesizer().run(frames), model.synthesizer().run(frames))
     assert loaded.get_params() == model.get_params()

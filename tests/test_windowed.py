@@ -1,12 +1,10 @@
 """Windowed kNN: exact self-match, windows bounded by takes, streaming equals offline."""
 
-import io
-
 import numpy as np
 import pytest
 
 from mocap_core.windowed import WindowedKNNModel
-from model_data import synthetic_data
+from model_data import npz_round_trip, synthetic_data
 
 
 @pytest.fixture(scope="module")
@@ -57,12 +55,7 @@ def test_kdtree_and_numpy_search_agree(model, database):
 
 def test_round_trip_through_npz(model, database):
     c, _, _ = database
-    buffer = io.BytesIO()
-    np.savez(buffer, **model.to_arrays())
-    buffer.seek(0)
-    with np.load(buffer, allow_pickle=False) as stored:
-        loaded = WindowedKNNModel.from_arrays({k: stored[k] for k in stored.files},
-                                              model.get_params())
+    loaded, _ = npz_round_trip(model)
     np.testing.assert_array_equal(loaded.predict(c[:60]), model.predict(c[:60]))
     with pytest.raises(ValueError, match="windows"):
         WindowedKNNModel.from_arrays(model.to_arrays(), {**model.get_params(), "window": 3})
