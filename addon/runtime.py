@@ -10,7 +10,8 @@ from ..mocap_core.modelfile import load_model
 class RuntimeState:
     """``live``: the running :class:`~.live.LiveSession` or None; ``stop_requested``: the Stop
     button was pressed (the modal operator ends at its next event); ``training``: the running
-    :class:`~.training.TrainingJob` or None; ``record_start_frame``: the scene frame where the
+    :class:`~.training.TrainingJob` or None; ``scan``: the running Wii Remote scan
+    (:class:`~.operators.devices.RemoteScan`) or None; ``record_start_frame``: the scene frame where the
     take being recorded starts; ``status_shown_at``: monotonic time the sensor rows were last
     refreshed; loaded model packages are cached by path and
     modification time."""
@@ -19,6 +20,7 @@ class RuntimeState:
         self.live = None
         self.stop_requested = False
         self.training = None
+        self.scan = None
         self.record_start_frame = 0
         self.status_shown_at = 0.0
         self._models = {}
@@ -36,10 +38,14 @@ class RuntimeState:
         return self._models[path][1]
 
     def shutdown(self):
-        """Stop the live session and forget loaded models (a running training finishes alone)."""
+        """Stop the live session and a running scan, forget loaded models (a running training
+        finishes alone)."""
         if self.live is not None:
             self.live.stop()
             self.live = None
+        if self.scan is not None:
+            self.scan.stop()
+            self.scan = None
         self.stop_requested = False
         self.status_shown_at = 0.0
         self._models.clear()

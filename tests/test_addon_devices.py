@@ -173,6 +173,15 @@ def test_scan_lists_the_remotes_and_pins_the_sensor_rows_to_their_serials(scene)
     assert drawn.labels.count(SERIALS[0]) == 2  # the pinned sensor rows show their serial
 
 
+def test_unregistering_during_a_scan_closes_the_remotes(scene):
+    module = scene.use(FakeHidModule(fleet()))
+    scan = devices.start_scan(bpy.context)
+    assert runtime.state.scan is scan and module.opened
+    runtime.state.shutdown()
+    assert runtime.state.scan is None
+    assert all(device.closed for device in module.opened)
+
+
 def test_assignment_round_trip_through_the_operators_follows_the_serials(scene):
     module = scene.use(FakeHidModule(fleet()))
     run_scan(bpy.context)

@@ -151,6 +151,7 @@ def start_scan(context):
         show_remotes(source_settings, [], [], scan.message())
         return None
     source_settings.scanning = True
+    runtime.state.scan = scan
     return scan
 
 
@@ -158,6 +159,7 @@ def finish_scan(context, scan):
     """Close the Scan's remotes, list them and pin the sensor rows to their serials."""
     source_settings = settings(context).source
     statuses = scan.stop()
+    runtime.state.scan = None
     show_remotes(source_settings, scan.found, statuses, scan.message())
     source_settings.scanning = False
     if len(source_settings.sensors):
@@ -211,6 +213,7 @@ class MOCAP_OT_devices_scan(bpy.types.Operator):
     def cancel(self, context):
         self._end(context)
         self._scan.stop()
+        runtime.state.scan = None
         settings(context).source.scanning = False
 
     def _end(self, context):
