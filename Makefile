@@ -1,12 +1,13 @@
 # Quick start:  make demo   (train on the embedded data, synthesize a held-out take, bake it)
-#               make test   (the whole suite on bpy 5.0.1 and bpy 4.5.15)
+#               make test   (the whole suite on bpy 5.0.1, 4.5.15 and 4.2.23)
 # Both create their virtual environments on first use; nothing else needs installing.
 PYTHON ?= python3
 VENV ?= .venv
 VENV45 ?= .venv-bpy45
+VENV42 ?= .venv-bpy42
 PIP_FLAGS ?= --disable-pip-version-check -q
 
-.PHONY: demo test test-bpy50 test-bpy45 install clean
+.PHONY: demo test test-bpy50 test-bpy45 test-bpy42 install clean
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -18,6 +19,12 @@ $(VENV45)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV45)
 	$(VENV45)/bin/pip install $(PIP_FLAGS) "bpy==4.5.15"
 	$(VENV45)/bin/pip install $(PIP_FLAGS) -e ".[test]"
+	touch $@
+
+$(VENV42)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV42)
+	$(VENV42)/bin/pip install $(PIP_FLAGS) "bpy==4.2.23"
+	$(VENV42)/bin/pip install $(PIP_FLAGS) -e ".[test]"
 	touch $@
 
 install: $(VENV)/.installed
@@ -33,7 +40,10 @@ test-bpy50: $(VENV)/.installed
 test-bpy45: $(VENV45)/.installed
 	$(VENV45)/bin/python -m pytest
 
-test: test-bpy50 test-bpy45
+test-bpy42: $(VENV42)/.installed
+	$(VENV42)/bin/python -m pytest
+
+test: test-bpy50 test-bpy45 test-bpy42
 
 clean:
-	rm -rf $(VENV) $(VENV45) out
+	rm -rf $(VENV) $(VENV45) $(VENV42) out

@@ -20,7 +20,7 @@ from addon_support import remove_addon_temp_dir  # noqa: F401  (session fixture)
 from addon_support import REPO_ROOT, temp_dir
 
 INSTALL_SCRIPT = textwrap.dedent('''
-    import json, sys
+    import json, os, sys
     from pathlib import Path
     import bpy
     import addon_utils
@@ -51,7 +51,12 @@ INSTALL_SCRIPT = textwrap.dedent('''
     report["folder"] = str(folder)
     report["folder_left"] = folder.exists()
     report["enabled_after"] = MODULE in {a.module for a in bpy.context.preferences.addons}
-    print("REPORT " + json.dumps(report))
+    print("REPORT " + json.dumps(report), flush=True)
+    if bpy.app.version < (4, 5, 0):
+        # bpy 4.2's module crashes at interpreter exit once any property with a Python callback
+        # was registered, even if unregistered again: leave without finalizing. (4.5 hangs at
+        # exit if anything stays registered, so there a clean exit proves nothing is left.)
+        os._exit(0)
 ''')
 
 
