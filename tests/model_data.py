@@ -49,3 +49,17 @@ def npz_round_trip(model):
         arrays = {name: stored[name] for name in stored.files}
     assert all(a.dtype.kind in "fiu" for a in arrays.values())
     return type(model).from_arrays(arrays, model.get_params()), arrays
+
+
+def synthetic_takes(frames_per_take, **options):
+    """Several :func:`synthetic_data` takes (seed = take index) back to back -> ``(c (n, 3S),
+    q (n, 4K), takes (n,) int)``; ``options`` go to :func:`synthetic_data`."""
+    parts = [synthetic_data(n_frames=n, seed=seed, **options)
+             for seed, n in enumerate(frames_per_take)]
+    takes = np.repeat(np.arange(len(frames_per_take)), frames_per_take)
+    return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]), takes
+
+
+def angle_deg(a, b):
+    """Geodesic angle (deg) per frame and joint between pose vectors ``a, b (n, 4K)``."""
+    return np.degrees(quat.angle_between(a.reshape(len(a), -1, 4), b.reshape(len(b), -1, 4)))

@@ -6,7 +6,7 @@ import pytest
 from mocap_core import quat
 from mocap_core.matching import MotionMatchingModel
 from mocap_core.neighbours import NeighbourIndex, blend_poses
-from model_data import npz_round_trip, synthetic_data
+from model_data import angle_deg, npz_round_trip, synthetic_takes
 
 TAKE_FRAMES = (300, 240, 360)
 
@@ -14,21 +14,13 @@ TAKE_FRAMES = (300, 240, 360)
 @pytest.fixture(scope="module")
 def database():
     """Three synthetic takes: ``(c, q, takes)``."""
-    parts = [synthetic_data(n_frames=n, seed=seed) for seed, n in enumerate(TAKE_FRAMES)]
-    c = np.concatenate([p[0] for p in parts])
-    q = np.concatenate([p[1] for p in parts])
-    takes = np.repeat(np.arange(len(TAKE_FRAMES)), TAKE_FRAMES)
-    return c, q, takes
+    return synthetic_takes(TAKE_FRAMES)
 
 
 @pytest.fixture(scope="module")
 def model(database):
     c, q, takes = database
     return MotionMatchingModel(n_components=16).fit(c, q, takes)
-
-
-def angle_deg(a, b):
-    return np.degrees(quat.angle_between(a.reshape(len(a), -1, 4), b.reshape(len(b), -1, 4)))
 
 
 def test_take_played_back_is_matched_to_itself(model, database):

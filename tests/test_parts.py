@@ -3,10 +3,9 @@
 import numpy as np
 import pytest
 
-from mocap_core import quat
 from mocap_core.matching import MotionMatchingModel
 from mocap_core.parts import PartsModel
-from model_data import npz_round_trip, synthetic_data
+from model_data import angle_deg, npz_round_trip, synthetic_takes
 
 TAKE_FRAMES = (300, 300)
 #: Synthetic sensor s rides on joint s (8 joints, 8 sensors): limb 0 is joints 0-1 on sensors
@@ -18,22 +17,13 @@ EXACT = {"lead": 0, "n_components": None}
 @pytest.fixture(scope="module")
 def database():
     """Two synthetic takes of 8 joints and 8 sensors: ``(c, q, takes)``."""
-    parts = [synthetic_data(n_frames=n, n_joints=8, seed=seed)
-             for seed, n in enumerate(TAKE_FRAMES)]
-    c = np.concatenate([p[0] for p in parts])
-    q = np.concatenate([p[1] for p in parts])
-    takes = np.repeat(np.arange(len(TAKE_FRAMES)), TAKE_FRAMES)
-    return c, q, takes
+    return synthetic_takes(TAKE_FRAMES, n_joints=8)
 
 
 @pytest.fixture(scope="module")
 def model(database):
     c, q, takes = database
     return PartsModel(limbs=LIMBS, body_params=EXACT, limb_params=EXACT).fit(c, q, takes)
-
-
-def angle_deg(a, b):
-    return np.degrees(quat.angle_between(a.reshape(len(a), -1, 4), b.reshape(len(b), -1, 4)))
 
 
 def test_parts_partition_the_joints(model):
