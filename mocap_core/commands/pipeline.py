@@ -50,9 +50,10 @@ def run_demo(args):
 
     if args.method not in METHODS:
         raise MocapError(f"demo: unknown method {args.method!r} (known: {', '.join(METHODS)})")
-    if args.take not in load_split()["test"]:
+    test_takes = load_split()["test"]
+    if args.take not in test_takes:
         raise MocapError(f"demo: take {args.take} is not a held-out test take "
-                         f"(test takes: {', '.join(load_split()['test'])})")
+                         f"(test takes: {', '.join(test_takes)})")
     args.out.mkdir(parents=True, exist_ok=True)
     database = build_database(split_take_paths(("train", "validation")), seed=args.seed)
     database.save(args.out / "demo_database.npz")
