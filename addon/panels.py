@@ -130,6 +130,7 @@ class VIEW3D_PT_mocap_model(MocapPanel, bpy.types.Panel):
         if runtime.state.training is not None:
             done = runtime.state.training_progress
             layout.progress(factor=done, text=f"Training {done:.0%}")
+            layout.operator("mocap.train_cancel", icon='CANCEL')
 
 
 def draw_training_field(layout, fields, option):

@@ -102,10 +102,20 @@ class RuntimeState:
             self.calibration.cancel()
             self.calibration = None
 
+    def cancel_training(self, reason="training cancelled"):
+        """Stop a training under way (its child process ends; the model file stays as it was)
+        and say ``reason`` in the Model panel."""
+        if self.training is not None:
+            self.training.cancel()
+            self.training = None
+            self.training_progress = 0.0
+            self.model_status = reason
+
     def shutdown(self):
-        """Stop a running scan and calibration, forget the last run, the scan's findings, the
-        sensors' status, the messages and loaded models (a running training finishes alone;
-        the live session is ended first by ``operators.live.end_live``)."""
+        """Stop a running scan, training and calibration, forget the last run, the scan's
+        findings, the sensors' status, the messages and loaded models (the live session is
+        ended first by ``operators.live.end_live``)."""
+        self.cancel_training()
         if self.scan is not None:
             self.scan.stop()
             self.scan = None

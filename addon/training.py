@@ -1,17 +1,18 @@
-"""Training a model in a background thread, so Blender's interface stays responsive.
+"""Training in a child process, so Blender's interface stays responsive and a training can be
+cancelled.
 
-:class:`TrainingJob` builds (or loads) a database, fits a model of the chosen method and writes
-the model file, all with the core (no bpy: a thread must never touch Blender data). The Train
-operators start it and poll :meth:`TrainingJob.poll` from a timer on the main thread; the job
-counts the takes read through ``build_database``'s ``progress`` callback, so the progress moves
-per take, not only per stage.
+:class:`TrainingJob` runs the core's one training path (build or load a database, fit a model of
+the chosen method, write the model file) in another Python interpreter
+(:class:`~mocap_core.training_process.TrainingProcess`; it never imports bpy). The Train
+operators start it and poll :meth:`TrainingJob.poll` from a timer on the main thread; the child
+tells each take it reads, so the progress moves per take, not only per stage.
 """
 
 import os
-import threading
 from pathlib import Path
 
-from ..mocap_core import METHODS, build_database, fit_package, load_database, save_model
+from ..mocap_core import METHODS
+from ..mocap_core.training_process import STAGES, TrainingProcess, TrainingSpec
 
 #: Share of the progress bar for reading the takes (building the database); fitting the model
 #: takes the rest. Measured on the embedded data (42 takes, 16,914 frames, lle, 2 cores):
@@ -48,46 +49,41 @@ def panel_params(method, fields):
 
 
 def _input_paths(inputs):
-    """``inputs`` (one path or several) as a list of Paths."""
+    """``inputs`` (one path or several) as a list of path strings."""
     if isinstance(inputs, (str, os.PathLike)):
-        return [Path(inputs)]
-    return [Path(path) for path in inputs]
+        return [os.fspath(inputs)]
+    return [os.fspath(path) for path in inputs]
 
 
-class TrainingJob:
-    """Train ``method`` with ``params`` on ``inputs`` and save the model to ``output_path``.
+class TrainingJob(TrainingProcess):
+    """Train ``method`` with ``params`` on ``inputs`` and save the model to ``output_path``, in a
+    child process (see :class:`~mocap_core.training_process.TrainingProcess`: ``start``,
+    ``cancel``, ``stage``, ``error``, ``cancelled``, ``process``).
 
     ``inputs``: a database file (``.npz``), or BVH files and folders (one path or a list; then a
-    database is built with the sensor simulation seeded by ``seed``). ``stage`` names the current
-    step; ``error`` is the exception text if the job failed; ``package`` the trained ModelPackage.
+    database is built with the sensor simulation seeded by ``seed``).
     """
 
-    STAGES = ("reading data", "fitting the model", "saving", "done")
-
     def __init__(self, inputs, method, params, output_path, seed=0):
-        self.inputs = _input_paths(inputs)
-        if not self.inputs:
+        inputs = _input_paths(inputs)
+        if not inputs:
             raise ValueError("no training data given")
-        self.method = method
-        self.params = dict(params)
         self.output_path = Path(output_path)
-        self.seed = int(seed)
-        self.stage = self.STAGES[0]
-        self.error = None
-        self.package = None
-        self._takes = (0, 0, "")  # (takes read, takes in all, last take's file name)
-        self._thread = threading.Thread(target=self._run, name="mocap-train", daemon=True)
+        super().__init__(TrainingSpec(inputs=inputs, method=method, output=str(self.output_path),
+                                      params=dict(params), seed=int(seed)))
 
     @property
-    def source(self):
-        """What the model is trained on, for its metadata: the input, or the inputs' folder."""
-        if len(self.inputs) == 1:
-            return str(self.inputs[0])
-        return os.path.commonpath([str(path) for path in self.inputs])
+    def inputs(self):
+        """The training data, as Paths."""
+        return [Path(path) for path in self.spec.inputs]
 
-    def start(self):
-        """Start training in the background."""
-        self._thread.start()
+    @property
+    def method(self):
+        return self.spec.method
+
+    @property
+    def params(self):
+        return self.spec.params
 
     def poll(self):
         """``(finished, fraction done 0..1, what is happening)`` without blocking.
@@ -95,41 +91,14 @@ class TrainingJob:
         While the takes are read the fraction grows per take up to :data:`READ_SHARE`; fitting
         is at :data:`READ_SHARE`; saving and done are at 1.
         """
+        finished = self.finished
         stage = self.stage
-        finished = not self._thread.is_alive() and (self.error is not None or self.package)
-        if stage == self.STAGES[0]:
-            done, total, item = self._takes
+        if stage == STAGES[0]:
+            done, total, item = self.takes
             fraction = READ_SHARE * done / total if total else 0.0
             text = stage if not total else (f"{stage}: {done}/{total} takes"
                                             + (f" ({item})" if item else ""))
         else:
-            fraction = READ_SHARE if stage == self.STAGES[1] else 1.0
-            text = f"{stage} ({self.method})" if stage == self.STAGES[1] else stage
-        return bool(finished), fraction, text
-
-    def join(self, timeout=None):
-        """Wait for the job to end (tests and headless use)."""
-        self._thread.join(timeout)
-
-    def _run(self):
-        try:
-            database = self._database()
-            self.stage = self.STAGES[1]
-            package = fit_package(self.method, database, source=self.source, **self.params)
-            self.stage = self.STAGES[2]
-            save_model(self.output_path, package)
-            self.package = package
-            self.stage = self.STAGES[3]
-        except Exception as error:  # reported in the interface, never raised in the thread
-            self.error = f"{type(error).__name__}: {error}"
-
-    def _took(self, done, total, item):
-        """``build_database``'s progress callback (on the job's thread): one tuple assignment,
-        so :meth:`poll` always reads a consistent count."""
-        self._takes = (done, total, item)
-
-    def _database(self):
-        first = self.inputs[0]
-        if len(self.inputs) == 1 and first.is_file() and first.suffix == ".npz":
-            return load_database(first)
-        return build_database(self.inputs, seed=self.seed, progress=self._took)
+            fraction = READ_SHARE if stage == STAGES[1] else 1.0
+            text = f"{stage} ({self.method})" if stage == STAGES[1] else stage
+        return finished, fraction, text

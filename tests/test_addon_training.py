@@ -1,8 +1,11 @@
-"""Training in the background: build_database's progress callback, the TrainingJob's per-take
-progress on 2 short takes, the Train operators' polling and Train Default Model."""
+"""Training in a child process: build_database's progress callback, the TrainingJob's per-take
+progress on 2 short takes, the Train operators' polling and Train Default Model, a child that
+never imports bpy, its one-line error, Cancel Training, a file load and unregister stopping it."""
 
 import io
+import os
 import shutil
+import sys
 import time
 from types import SimpleNamespace
 
@@ -21,6 +24,7 @@ from lowcost_mocap.addon.properties import DEFAULT_METHOD, METHOD_ITEMS  # noqa:
 from lowcost_mocap.addon.training import READ_SHARE, TrainingJob, none_toggle  # noqa: E402
 from lowcost_mocap.mocap_core import (METHODS, build_database, create_model,  # noqa: E402
                                       load_model)
+from lowcost_mocap.mocap_core.fileio import PARTIAL_SUFFIX  # noqa: E402
 from lowcost_mocap.mocap_core.progress import Progress, progress_for  # noqa: E402
 
 
@@ -186,7 +190,8 @@ def run_modal(operator_class, context):
     """Drive a Train operator's modal() with TIMER events (2 ms apart) until it finishes ->
     the Model panel's (progress, status) seen, in order, and the operator's reports."""
     reports = []
-    operator = SimpleNamespace(report=lambda kind, text: reports.append((kind, text)))
+    operator = SimpleNamespace(report=lambda kind, text: reports.append((kind, text)),
+                               _job=runtime.state.training)
     operator._timer = context.window_manager.event_timer_add(1.0, window=context.window)
     state = runtime.state
     seen = [(state.training_progress, state.model_status)]
@@ -256,3 +261,110 @@ def test_train_default_model_trains_the_default_method_on_the_embedded_takes(
     assert registered.model.filepath == str(output)
     assert load_model(output).method == DEFAULT_METHOD
     assert runtime.state.model_status.startswith(f"{DEFAULT_METHOD} model, ")
+
+
+@pytest.fixture
+def no_bpy_in_the_child(monkeypatch):
+    """A ``bpy`` on the child's path that fails to import: a child importing bpy fails."""
+    folder = temp_dir() / "poisoned-bpy"
+    folder.mkdir(exist_ok=True)
+    (folder / "bpy.py").write_text("raise ImportError('the training child imported bpy')\n")
+    monkeypatch.syspath_prepend(str(folder))
+
+
+def test_a_child_process_trains_lle_end_to_end_without_bpy(two_takes, no_bpy_in_the_child):
+    output = temp_dir() / "child-lle.npz"
+    job = TrainingJob(two_takes, "lle", {"n_clusters": 2}, output, seed=5)
+    job.start()
+    assert job.process.pid != os.getpid() and job.process.args[0] == sys.executable
+    seen = watch(job)
+    assert job.error is None and not job.cancelled and job.process.returncode == 0
+    fractions = [fraction for _, fraction, _ in seen]
+    assert fractions == sorted(fractions) and seen[-1] == (True, 1.0, "done")
+    assert (False, READ_SHARE, "fitting the model (lle)") in seen
+    package = load_model(output)
+    assert package.method == "lle" and package.model.n_clusters == 2
+    assert package.metadata["database_seed"] == 5
+
+
+def test_an_error_in_the_child_is_one_line_and_writes_nothing(registered):
+    not_a_database = temp_dir() / "not-a-database.npz"
+    not_a_database.write_text("these are not arrays\n")
+    output = temp_dir() / "never-written.npz"
+    registered.model.train_input = str(not_a_database)
+    registered.model.method = 'knn'
+    model_operators.start_training(bpy.context, str(output))
+    job = runtime.state.training
+    seen, reports = run_modal(model_operators.MOCAP_OT_train_model, bpy.context)
+    assert job.process.returncode == 2 and str(not_a_database) in job.error
+    assert "\n" not in job.error and "Traceback" not in job.error
+    status = runtime.state.model_status
+    assert status == f"training failed: {job.error}" and reports == [({'ERROR'}, status)]
+    assert not output.exists() and runtime.state.training is None
+
+
+def partial_files(folder):
+    return sorted(folder.glob(f"*{PARTIAL_SUFFIX}"))
+
+
+def started_reading(job):
+    """Wait until the child has read its first take."""
+    deadline = time.monotonic() + 60.0
+    while job.takes[0] < 1:
+        assert not job.finished and time.monotonic() < deadline, job.error
+        time.sleep(0.01)
+
+
+def ended(process):
+    """True when ``process`` (a Popen) has ended and no process of its id runs any more."""
+    if process.poll() is None:
+        return False
+    try:
+        os.kill(process.pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+def test_cancel_training_stops_the_child_and_keeps_the_old_model(registered, cmu_dir):
+    folder = temp_dir() / "cancelled"
+    folder.mkdir(exist_ok=True)
+    output = folder / "model.npz"
+    output.write_bytes(b"the model trained before")
+    registered.model.train_input = str(cmu_dir)
+    registered.model.method = 'knn'
+    model_operators.start_training(bpy.context, str(output))
+    job = runtime.state.training
+    started_reading(job)
+    assert bpy.ops.mocap.train_cancel() == {'FINISHED'}
+    assert ended(job.process) and job.finished and job.cancelled and job.error == "cancelled"
+    assert job.process.returncode == 130  # stopped by itself (KeyboardInterrupt), not killed
+    assert runtime.state.training is None and runtime.state.model_status == "training cancelled"
+    assert output.read_bytes() == b"the model trained before" and partial_files(folder) == []
+    assert not bpy.ops.mocap.train_cancel.poll()
+    follower = SimpleNamespace(_job=job, _timer=bpy.context.window_manager.event_timer_add(
+        1.0, window=bpy.context.window))  # the Train operator that started it
+    result = model_operators.MOCAP_OT_train_model.modal(follower, bpy.context,
+                                                        SimpleNamespace(type='TIMER'))
+    assert result == {'CANCELLED'} and follower._timer is None
+
+
+def test_a_file_load_and_unregister_stop_the_child(registered, cmu_dir):
+    from lowcost_mocap.addon.operators import live as live_operators
+
+    output = temp_dir() / "stopped" / "model.npz"
+    registered.model.train_input = str(cmu_dir)
+    registered.model.method = 'knn'
+    model_operators.start_training(bpy.context, str(output))
+    job = runtime.state.training
+    started_reading(job)
+    live_operators.file_loading_handler()
+    assert ended(job.process) and runtime.state.training is None
+    assert runtime.state.model_status == "training cancelled: another file was opened"
+    model_operators.start_training(bpy.context, str(output))
+    job = runtime.state.training
+    started_reading(job)
+    addon.unregister()
+    assert ended(job.process) and runtime.state.training is None
+    addon.register()
+    assert not output.exists() and partial_files(output.parent) == []

@@ -93,10 +93,12 @@ def rig_changed_handler(*_args):
 
 @persistent
 def file_loading_handler(*_args):
-    """``load_pre``: another file replaces this one: end the session before its rig goes, and
-    a calibration under way (its mounts belong to this file's sensor rows)."""
+    """``load_pre``: another file replaces this one: end the session before its rig goes, a
+    calibration under way (its mounts belong to this file's sensor rows) and a training (its
+    model would be loaded into this file's settings)."""
     end_live("another file was opened", error=True, key_take=False)
     runtime.state.cancel_calibration()
+    runtime.state.cancel_training("training cancelled: another file was opened")
 
 
 #: ``bpy.app.handlers`` list name -> handler, added by :func:`add_handlers`.

@@ -1,5 +1,5 @@
-"""Model operators: load a model file, train one in the background (from the panel's data and
-method, or the default method on the embedded CMU takes with one click)."""
+"""Model operators: load a model file, train one in a child process (from the panel's data and
+method, or the default method on the embedded CMU takes with one click), cancel a training."""
 
 from pathlib import Path
 
@@ -132,28 +132,21 @@ def poll_training(context):
     return finished
 
 
-def finish_unwatched():
-    """A timer function that follows the running training job to its end without its operator
-    (cancelled: another file was opened): the Model panel shows its progress; its model file
-    is written, not loaded into the file now open. Returns the seconds to the next call, None
-    when the job has ended (the timer is done)."""
-    if runtime.state.training is None:
-        return None
-    job = runtime.state.training
-    if not show_training_progress():
-        return POLL_INTERVAL_S
-    if job.error is None:
-        runtime.state.model_status = (f"trained {job.method} and wrote {job.output_path} (not "
-                                      "loaded: another file was opened; Load Model loads it)")
-    return None
+def remove_timer(operator, context):
+    """Remove a Train operator's polling timer (if it has one)."""
+    if operator._timer is not None:
+        context.window_manager.event_timer_remove(operator._timer)
+        operator._timer = None
 
 
 class TrainingOperator:
     """What both Train operators share: start a job (``job(context)``), poll it on a timer,
-    load the model when it is done. The job runs on its own thread; Blender data is only
-    touched here, on the main thread."""
+    load the model when it is done. The job runs in a child process; Blender data is only
+    touched here, on the main thread. A job cancelled meanwhile (Cancel Training, a file load,
+    the add-on disabled) ends the operator."""
 
     _timer = None
+    _job = None
 
     @classmethod
     def poll(cls, context):
@@ -161,28 +154,30 @@ class TrainingOperator:
 
     @reports_errors
     def execute(self, context):
-        start_job(context, self.job(context))
+        self._job = start_job(context, self.job(context))
         wm = context.window_manager
         self._timer = wm.event_timer_add(POLL_INTERVAL_S, window=context.window)
         wm.modal_handler_add(self)
         return {'RUNNING_MODAL'}
 
     def modal(self, context, event):
-        if event.type != 'TIMER' or not poll_training(context):
+        if event.type != 'TIMER':
             return {'PASS_THROUGH'}
-        context.window_manager.event_timer_remove(self._timer)
-        self._timer = None
+        if runtime.state.training is not self._job:  # cancelled
+            remove_timer(self, context)
+            return {'CANCELLED'}
+        if not poll_training(context):
+            return {'PASS_THROUGH'}
+        remove_timer(self, context)
         status = runtime.state.model_status
         self.report({'ERROR'} if status.startswith("training failed") else {'INFO'}, status)
         return {'FINISHED'}
 
     def cancel(self, context):
-        """Blender cancels the operator when another file is opened: the job keeps running
-        (a thread cannot be stopped mid-fit), followed by a timer that survives file loads."""
-        context.window_manager.event_timer_remove(self._timer)
-        self._timer = None
-        bpy.app.timers.register(finish_unwatched, first_interval=POLL_INTERVAL_S,
-                                persistent=True)
+        """Blender cancels the operator when another file is opened: the training stops too
+        (its model file stays as it was)."""
+        remove_timer(self, context)
+        runtime.state.cancel_training()
 
 
 class MOCAP_OT_train_model(TrainingOperator, bpy.types.Operator):
@@ -215,4 +210,22 @@ class MOCAP_OT_train_default_model(TrainingOperator, bpy.types.Operator):
         return default_training_job(context)
 
 
-CLASSES = (MOCAP_OT_load_model, MOCAP_OT_train_model, MOCAP_OT_train_default_model)
+class MOCAP_OT_train_cancel(bpy.types.Operator):
+    """Stop the training under way (the model file stays as it was)"""
+
+    bl_idname = "mocap.train_cancel"
+    bl_label = "Cancel Training"
+
+    @classmethod
+    def poll(cls, context):
+        return runtime.state.training is not None
+
+    def execute(self, context):
+        runtime.state.cancel_training()
+        redraw_sidebar(context)
+        self.report({'INFO'}, runtime.state.model_status)
+        return {'FINISHED'}
+
+
+CLASSES = (MOCAP_OT_load_model, MOCAP_OT_train_model, MOCAP_OT_train_default_model,
+           MOCAP_OT_train_cancel)

@@ -1,0 +1,75 @@
+"""The training child process without Blender: the child's protocol on the command line, and a
+child that ends when its parent dies (no orphans)."""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+from mocap_core import load_model
+from mocap_core.data import cmu_index
+from mocap_core.training_process import (CHILD_MODULE, STAGES, TrainingSpec,
+                                         child_environment)
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+def shortest(n):
+    return [str(info.path) for info in sorted(cmu_index(), key=lambda info: info.frames)[:n]]
+
+
+def test_the_child_speaks_one_json_message_a_line_while_its_stdin_is_open(tmp_path):
+    output = tmp_path / "model.npz"
+    spec = TrainingSpec(inputs=shortest(2), method="mean", output=str(output), seed=1)
+    child = subprocess.Popen([sys.executable, "-m", CHILD_MODULE], env=child_environment(),
+                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    child.stdin.write(json.dumps(asdict(spec)) + "\n")
+    child.stdin.flush()
+    messages = [json.loads(line) for line in child.stdout]  # until the child closes stdout
+    assert child.wait(60) == 0
+    child.stdin.close()
+    assert messages[0] == {"stage": STAGES[0]} and messages[1] == {"takes": [0, 2, ""]}
+    assert messages[3] == {"takes": [2, 2, Path(spec.inputs[1]).name]}
+    assert messages[-3:] == [{"stage": stage} for stage in STAGES[1:]]
+    assert load_model(output).method == "mean"
+
+
+def running(pid):
+    """True while the process ``pid`` runs (a zombie waiting for its parent has ended)."""
+    stat = Path(f"/proc/{pid}/stat")
+    if stat.parent.parent.is_dir() and Path("/proc/self").exists():
+        return stat.exists() and stat.read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def test_the_child_ends_when_its_parent_dies(tmp_path, cmu_dir):
+    """A parent that starts a training and dies at once (as Blender quitting or crashing): the
+    child sees its stdin close, stops, and writes no model and no partial file."""
+    output = tmp_path / "model.npz"
+    parent = textwrap.dedent(f"""
+        import os, time
+        from mocap_core.training_process import TrainingProcess, TrainingSpec
+        job = TrainingProcess(TrainingSpec(inputs=[{str(cmu_dir)!r}], method="knn",
+                                           output={str(output)!r}))
+        job.start()
+        while job.takes[0] < 1 and not job.finished:
+            time.sleep(0.01)
+        print(job.process.pid, flush=True)
+        os._exit(0)
+        """)
+    result = subprocess.run([sys.executable, "-c", parent], cwd=REPO_ROOT, capture_output=True,
+                            text=True, timeout=120, check=True)
+    child = int(result.stdout.split()[0])
+    deadline = time.monotonic() + 60.0
+    while running(child):
+        assert time.monotonic() < deadline, "the training child outlived its parent"
+        time.sleep(0.05)
+    assert list(tmp_path.iterdir()) == []
