@@ -1,6 +1,7 @@
 """Drive the installed extension in a real Blender window, as a user would, and check it.
 
-Trains ``lle``, ``pca`` and the default method from the Model panel's operators; runs Live on
+Trains ``lle``, ``pca`` and the default method from the Model panel's operators (each in a child
+process; the wall times are printed) and cancels a training; runs Live on
 a Simulated and a Sensor File source through undo, redo, deleting the armature, recording, the
 end of the replay and a file load, checking after each that the add-on is still usable;
 calibrates a Simulated source strapped 90 degrees off (the countdown, the report rows, Live
@@ -165,8 +166,14 @@ def show_sidebar():
     yield 0.5
 
 
+#: How long a training may take before its check fails, s (Train Default Model in Debian's
+#: Blender 4.3, whose numpy uses the reference BLAS, took TRAINING_MEASURED_S).
+TRAINING_TIMEOUT_S = 1800
+
+
 def train(checks, runtime, method, output):
-    """Train ``method`` from the Model panel's Train button (the file browser's result given)."""
+    """Train ``method`` from the Model panel's Train button (the file browser's result given);
+    the wall time from the click to the model loaded is printed."""
     model = settings().model
     started = time.monotonic()
     if method != "default":
@@ -177,16 +184,38 @@ def train(checks, runtime, method, output):
     else:
         result = mocap("train_model", 'EXEC_DEFAULT', filepath=str(output))
     checks.check(f"train {method}: starts in the background", result == {'RUNNING_MODAL'}, result)
+    child = runtime.state.training.process
     yield 1.0
     if method == "default":
         yield from sidebar_pages(checks, "model-training")
-    yield from wait_for(lambda: runtime.state.training is None, 900)
-    checks.figures[f"train_{method}_s"] = round(time.monotonic() - started, 1)
+    yield from wait_for(lambda: runtime.state.training is None, TRAINING_TIMEOUT_S)
+    seconds = checks.figures[f"train_{method}_s"] = round(time.monotonic() - started, 1)
     package = runtime.state.model(str(output)) if output.exists() else None
-    checks.check(f"train {method}: model written and loaded",
+    checks.check(f"train {method}: model written and loaded in a child process",
                  package is not None and model.filepath == str(output)
-                 and not runtime.state.model_status.startswith("training failed"),
-                 runtime.state.model_status)
+                 and not runtime.state.model_status.startswith("training failed")
+                 and child.returncode == 0,
+                 f"{runtime.state.model_status}; wall time {seconds} s; child process "
+                 f"{child.pid} exit status {child.returncode}")
+
+
+def cancel_training(checks, runtime, output):
+    """Start Train Default Model, press Cancel Training: the child process ends, the model
+    file stays as it was."""
+    before = output.read_bytes()
+    settings().model.default_output = str(output)
+    mocap("train_default_model")
+    child = runtime.state.training.process
+    yield from wait_for(lambda: runtime.state.training.takes[0] >= 3, 60)
+    result = mocap("train_cancel")
+    yield 1.0
+    running = Path(f"/proc/{child.pid}").exists()
+    checks.check("Cancel Training stops the child process and keeps the model file",
+                 result == {'FINISHED'} and runtime.state.training is None
+                 and child.returncode is not None and not running
+                 and output.read_bytes() == before and not list(output.parent.glob("*.part")),
+                 f"{runtime.state.model_status}; child {child.pid} exit status "
+                 f"{child.returncode}, {'still running' if running else 'gone'}")
 
 
 def long_sensor_file(csv_path, output, repeats=30):
@@ -338,6 +367,7 @@ def steps(checks, args):
                          runtime.state.model_status)
         else:
             yield from train(checks, runtime, method, out / f"{method}.npz")
+    yield from cancel_training(checks, runtime, out / "default.npz")
 
     # The model's own skeleton, selected and active (an undo step after it, as a click makes)
     with override():

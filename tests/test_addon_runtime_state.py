@@ -112,9 +112,9 @@ def test_a_file_saved_mid_training_mid_scan_and_live_reopens_with_nothing_runnin
         addon.unregister()
 
 
-def test_a_training_whose_file_was_replaced_ends_and_frees_the_train_buttons(registered):
+def test_a_training_whose_file_was_replaced_stops_and_frees_the_train_buttons(registered):
     """Opening another file cancels the Train operator (Blender does, for every modal
-    operator): the job runs on, a timer follows it to its end and says where the model went."""
+    operator): its child process is stopped and no model file is written."""
     output = temp_dir() / "unwatched.npz"
     job = model_operators.start_job(bpy.context, TrainingJob(shortest_takes(2), "knn", {},
                                                              output))
@@ -124,15 +124,11 @@ def test_a_training_whose_file_was_replaced_ends_and_frees_the_train_buttons(reg
         event_timer_remove=lambda timer: removed.append(timer)))
     model_operators.MOCAP_OT_train_model.cancel(operator, context)
     assert removed == ["timer"] and operator._timer is None
-    assert bpy.app.timers.is_registered(model_operators.finish_unwatched)
-    bpy.app.timers.unregister(model_operators.finish_unwatched)  # no event loop here: run it
-    job.join(120)
-    assert model_operators.finish_unwatched() is None
+    assert job.finished and job.cancelled and job.process.returncode is not None
     assert runtime.state.training is None and model_operators.MOCAP_OT_train_model.poll(
         bpy.context)
-    assert runtime.state.model_status == (f"trained knn and wrote {output} (not loaded: another "
-                                          "file was opened; Load Model loads it)")
-    assert output.is_file() and bpy.context.scene.lowcost_mocap.model.filepath == ""
+    assert runtime.state.model_status == "training cancelled"
+    assert not output.exists() and bpy.context.scene.lowcost_mocap.model.filepath == ""
 
 
 def test_unregister_forgets_the_runtime_state(registered):
