@@ -27,6 +27,7 @@ import argparse
 import importlib
 import json
 import os
+import resource
 import subprocess
 import sys
 import time
@@ -171,11 +172,18 @@ def show_sidebar():
 TRAINING_TIMEOUT_S = 1800
 
 
+def children_cpu_s():
+    """CPU time (user + system, s) of this process's ended children so far (the training
+    child; the screenshots' ``import`` add a little)."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
 def train(checks, runtime, method, output):
     """Train ``method`` from the Model panel's Train button (the file browser's result given);
     the wall time from the click to the model loaded is printed."""
     model = settings().model
-    started = time.monotonic()
+    started, cpu_before = time.monotonic(), children_cpu_s()
     if method != "default":
         model.method = method
     if method == "default":
@@ -190,13 +198,14 @@ def train(checks, runtime, method, output):
         yield from sidebar_pages(checks, "model-training")
     yield from wait_for(lambda: runtime.state.training is None, TRAINING_TIMEOUT_S)
     seconds = checks.figures[f"train_{method}_s"] = round(time.monotonic() - started, 1)
+    cpu = checks.figures[f"train_{method}_child_cpu_s"] = round(children_cpu_s() - cpu_before, 1)
     package = runtime.state.model(str(output)) if output.exists() else None
     checks.check(f"train {method}: model written and loaded in a child process",
                  package is not None and model.filepath == str(output)
                  and not runtime.state.model_status.startswith("training failed")
                  and child.returncode == 0,
                  f"{runtime.state.model_status}; wall time {seconds} s; child process "
-                 f"{child.pid} exit status {child.returncode}")
+                 f"{child.pid} exit status {child.returncode}, {cpu} s of CPU")
 
 
 def cancel_training(checks, runtime, output):

@@ -108,12 +108,19 @@ def take_folder(live_settings):
     return folder
 
 
-def redraw_sidebar(context):
-    """Ask every 3D Viewport to redraw (the panels show live figures)."""
+def redraw_sidebar(context, sidebar_only=False):
+    """Ask every 3D Viewport to redraw (the panels show live figures); ``sidebar_only``: only
+    their sidebars (the scene did not change; a viewport drawn in software costs much more)."""
     for window in context.window_manager.windows:
         for area in window.screen.areas:
-            if area.type == 'VIEW_3D':
+            if area.type != 'VIEW_3D':
+                continue
+            if not sidebar_only:
                 area.tag_redraw()
+                continue
+            for region in area.regions:
+                if region.type == 'UI':
+                    region.tag_redraw()
 
 
 def open_source(source_settings, package):

@@ -122,13 +122,22 @@ def show_training_progress():
 
 
 def poll_training(context):
-    """Show the training job's progress; when it ends, load the new model. True when done."""
-    job = runtime.state.training
+    """Show the training job's progress; when it ends, load the new model. True when done.
+
+    While it runs only the sidebar is redrawn, and only when what it shows changed (redrawing
+    the 3D Viewport at every poll cost Blender under Xvfb half a core, taken from the
+    training)."""
+    state = runtime.state
+    job = state.training
+    shown = (state.training_progress, state.model_status)
     finished = show_training_progress()
     if finished and job.error is None:
         settings(context).model.filepath = str(job.output_path)
-        model_loaded(context, runtime.state.model(str(job.output_path)))
-    redraw_sidebar(context)
+        model_loaded(context, state.model(str(job.output_path)))
+    if finished:
+        redraw_sidebar(context)  # the model's sensors and bone map may show in other panels
+    elif shown != (state.training_progress, state.model_status):
+        redraw_sidebar(context, sidebar_only=True)
     return finished
 
 
