@@ -39,6 +39,8 @@ STAGES = ("reading data", "fitting the model", "saving", "done")
 CHILD_MODULE = "mocap_core.training_process"
 #: How long a cancelled child may take to stop by itself before it is killed, s.
 CANCEL_GRACE_S = 5.0
+#: Exit status of a child stopped by its parent (as of a command stopped by Ctrl+C).
+STOPPED_STATUS = 130
 #: The prefix of the command line's one-line errors (``cli.guarded``).
 ERROR_PREFIX = "error: "
 
@@ -189,14 +191,16 @@ def _tell(message):
 
 
 def _stop_with_parent():
-    """Interrupt the main thread (KeyboardInterrupt, once) when stdin closes or SIGTERM
-    arrives: the parent cancelled, quit or died."""
-    interrupted = threading.Event()
+    """Stop the main thread (``SystemExit(STOPPED_STATUS)``, once: a second one must not break
+    the clean-up of the first) when stdin closes or SIGTERM arrives: the parent cancelled, quit
+    or died. Not a KeyboardInterrupt: scikit-learn's networks catch that and return early, so
+    the training would go on and write a model."""
+    stopping = threading.Event()
 
     def interrupt_once(*_args):
-        if not interrupted.is_set():
-            interrupted.set()
-            raise KeyboardInterrupt
+        if not stopping.is_set():
+            stopping.set()
+            raise SystemExit(STOPPED_STATUS)
 
     def wait_for_end_of_stdin():
         sys.stdin.read()

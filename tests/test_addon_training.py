@@ -338,7 +338,7 @@ def test_cancel_training_stops_the_child_and_keeps_the_old_model(registered, cmu
     started_reading(job)
     assert bpy.ops.mocap.train_cancel() == {'FINISHED'}
     assert ended(job.process) and job.finished and job.cancelled and job.error == "cancelled"
-    assert job.process.returncode == 130  # stopped by itself (KeyboardInterrupt), not killed
+    assert job.process.returncode == 130  # stopped by itself (STOPPED_STATUS), not killed
     assert runtime.state.training is None and runtime.state.model_status == "training cancelled"
     assert output.read_bytes() == b"the model trained before" and partial_files(folder) == []
     assert not bpy.ops.mocap.train_cancel.poll()
@@ -347,6 +347,31 @@ def test_cancel_training_stops_the_child_and_keeps_the_old_model(registered, cmu
     result = model_operators.MOCAP_OT_train_model.modal(follower, bpy.context,
                                                         SimpleNamespace(type='TIMER'))
     assert result == {'CANCELLED'} and follower._timer is None
+
+
+#: ``guided`` parameters whose networks train for minutes: a cancel reaches them mid-fit.
+LONG_FIT = {"members": 1, "epochs": 1000}
+
+
+def fitting(job):
+    """Wait until the child is fitting, and a moment more (its networks are training)."""
+    deadline = time.monotonic() + 60.0
+    while job.stage != "fitting the model":
+        assert not job.finished and time.monotonic() < deadline, job.error
+        time.sleep(0.01)
+    time.sleep(1.0)
+
+
+def test_cancel_stops_the_child_while_its_networks_train(two_takes):
+    """scikit-learn's networks catch KeyboardInterrupt and end their fit early: a cancel must
+    still end the child, by itself, without a model."""
+    output = temp_dir() / "cancelled-mid-fit.npz"
+    job = TrainingJob(two_takes, "guided", LONG_FIT, output)
+    job.start()
+    fitting(job)
+    job.cancel()
+    assert ended(job.process) and job.process.returncode == 130 and job.error == "cancelled"
+    assert not output.exists() and partial_files(output.parent) == []
 
 
 def test_a_file_load_and_unregister_stop_the_child(registered, cmu_dir):

@@ -3,12 +3,15 @@ child that ends when its parent dies (no orphans)."""
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import textwrap
 import time
 from dataclasses import asdict
 from pathlib import Path
+
+import pytest
 
 from mocap_core import load_model
 from mocap_core.data import cmu_index
@@ -50,18 +53,24 @@ def running(pid):
     return True
 
 
-def test_the_child_ends_when_its_parent_dies(tmp_path, cmu_dir):
-    """A parent that starts a training and dies at once (as Blender quitting or crashing): the
-    child sees its stdin close, stops, and writes no model and no partial file."""
+@pytest.mark.parametrize("stage", ["reading data", "fitting the model"])
+def test_the_child_ends_when_its_parent_dies(tmp_path, cmu_dir, stage):
+    """A parent that starts a training and dies (as Blender quitting or crashing) while the
+    takes are read or the networks train: the child sees its stdin close, stops, and writes
+    no model and no partial file."""
     output = tmp_path / "model.npz"
+    inputs = [str(cmu_dir)] if stage == "reading data" else shortest(2)
     parent = textwrap.dedent(f"""
         import os, time
         from mocap_core.training_process import TrainingProcess, TrainingSpec
-        job = TrainingProcess(TrainingSpec(inputs=[{str(cmu_dir)!r}], method="knn",
+        job = TrainingProcess(TrainingSpec(inputs={inputs!r}, method="guided",
+                                           params={{"members": 1, "epochs": 1000}},
                                            output={str(output)!r}))
         job.start()
-        while job.takes[0] < 1 and not job.finished:
+        while job.stage != {stage!r} or job.takes[0] < 1:
+            assert not job.finished, job.error
             time.sleep(0.01)
+        time.sleep(1.0)
         print(job.process.pid, flush=True)
         os._exit(0)
         """)
@@ -69,7 +78,11 @@ def test_the_child_ends_when_its_parent_dies(tmp_path, cmu_dir):
                             text=True, timeout=120, check=True)
     child = int(result.stdout.split()[0])
     deadline = time.monotonic() + 60.0
-    while running(child):
-        assert time.monotonic() < deadline, "the training child outlived its parent"
-        time.sleep(0.05)
+    try:
+        while running(child):
+            assert time.monotonic() < deadline, "the training child outlived its parent"
+            time.sleep(0.05)
+    finally:
+        if running(child):
+            os.kill(child, signal.SIGKILL)
     assert list(tmp_path.iterdir()) == []
