@@ -167,9 +167,10 @@ def show_sidebar():
     yield 0.5
 
 
-#: How long a training may take before its check fails, s (Train Default Model in Debian's
-#: Blender 4.3, whose numpy uses the reference BLAS, took TRAINING_MEASURED_S).
-TRAINING_TIMEOUT_S = 1800
+#: How long a training may take before its check fails, s: Debian's Blender 4.3, whose numpy
+#: uses the reference BLAS, needs more than 19 minutes of CPU to fit the default (``guided``) on
+#: the 89 embedded takes (README, "Checked in a real Blender").
+TRAINING_TIMEOUT_S = 2700
 
 
 def children_cpu_s():
