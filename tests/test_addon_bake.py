@@ -80,7 +80,7 @@ def test_training_runs_in_the_background_and_the_modal_operator_loads_the_result
     assert runtime.state.training is job and not model_operators.MOCAP_OT_train_model.poll(
         bpy.context)
     job.join(120)
-    operator = SimpleNamespace(_timer=None, report=lambda *args: None)
+    operator = SimpleNamespace(_timer=None, _job=job, report=lambda *args: None)
     context = SimpleNamespace(scene=bpy.context.scene, window_manager=SimpleNamespace(
         windows=[], event_timer_remove=lambda timer: None))
     event = SimpleNamespace(type='TIMER')
