@@ -168,7 +168,7 @@ def show_sidebar():
 
 
 #: How long a training may take before its check fails, s: Debian's Blender 4.3, whose numpy
-#: uses the reference BLAS, needs more than 19 minutes of CPU to fit the default (``guided``) on
+#: uses the reference BLAS, took 25 minutes (23.5 of CPU) to train the default (``guided``) on
 #: the 89 embedded takes (README, "Checked in a real Blender").
 TRAINING_TIMEOUT_S = 2700
 
