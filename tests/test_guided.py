@@ -62,8 +62,8 @@ def test_a_saved_model_loads_bit_for_bit(package, database, tmp_path):
 
 def test_the_network_outputs_are_stored_in_the_models_joint_order(package):
     network = package.model.network_
-    assert network.rotations.out_mean.shape == (SMALL["members"], package.model.n_outputs_)
-    assert network.positions.out_mean.shape[1] == 3 * len(package.model.joint_names_)
+    assert network.rotations.out_mean.shape == (SMALL["members"], 1, package.model.n_outputs_)
+    assert network.positions.out_mean.shape[2] == 3 * len(package.model.joint_names_)
     assert package.model.joint_names_[int(package.model.root_joint_[0])] == "Hips"
 
 
@@ -78,9 +78,45 @@ def test_the_network_learns_a_known_map_and_runs_as_scikit_learn_fitted_it():
                       seed=s) for s in (0, 1)]
     stage = PoseNetwork({**stacked("pos", nets), **stacked("rot", nets)}).positions
     test = rng.normal(size=(50, 6)).astype(np.float32)
-    predicted = np.array([(stage.member(0, row) + stage.member(1, row)) / 2 for row in test])
+    predicted = stage.forward(test).mean(axis=0)
     truth = test @ a + 0.5
     assert np.abs(predicted - truth).mean() < 0.1 * np.abs(truth).mean()
+    alone = np.concatenate([stage.forward(row[None]) for row in test], axis=1)
+    assert np.array_equal(alone, stage.forward(test))
+
+
+def random_network(rng, members, inputs, hidden, joints):
+    """A :class:`PoseNetwork` of random float32 arrays (two stages, ``joints`` joints)."""
+    arrays = {}
+    for stage, n_in, n_out in (("pos", inputs, 3 * joints), ("rot", inputs + 3 * joints,
+                                                              4 * joints)):
+        sizes = [n_in, hidden, hidden, n_out]
+        arrays[f"{stage}_in_mean"] = rng.normal(size=(members, n_in))
+        arrays[f"{stage}_in_scale"] = rng.uniform(0.5, 2.0, size=(members, n_in))
+        for k, (rows, columns) in enumerate(zip(sizes[:-1], sizes[1:]), start=1):
+            arrays[f"{stage}_w{k}"] = rng.normal(size=(members, rows, columns)) / np.sqrt(rows)
+            arrays[f"{stage}_b{k}"] = rng.normal(size=(members, columns))
+        arrays[f"{stage}_out_mean"] = rng.normal(size=(members, n_out))
+        arrays[f"{stage}_out_scale"] = rng.uniform(0.5, 2.0, size=(members, n_out))
+    return PoseNetwork({key: value.astype(np.float32) for key, value in arrays.items()})
+
+
+def test_the_network_gives_a_frame_the_same_numbers_alone_or_in_any_block():
+    """Over random shapes and block sizes (1 to more than one NETWORK_BLOCK), each frame's pose
+    is bit for bit the one it gets alone, and each member's output row the one it gets alone."""
+    rng = np.random.default_rng(5)
+    for members, inputs, hidden, joints in ((1, 5, 3, 1), (2, 17, 33, 4), (3, 360, 256, 21),
+                                            (4, 64, 7, 9)):
+        network = random_network(rng, members, inputs, hidden, joints)
+        windows = rng.normal(scale=2.0, size=(300, inputs)).astype(np.float32)
+        alone = np.concatenate([network.poses(row[None]) for row in windows])
+        for size in (1, 2, 3, 8, 31, 64, 257, 300):
+            block = np.concatenate([network.poses(windows[start:start + size])
+                                    for start in range(0, len(windows), size)])
+            assert np.array_equal(block, alone), (members, inputs, hidden, size)
+        rows = np.concatenate([network.positions.forward(row[None]) for row in windows[:40]],
+                              axis=1)
+        assert np.array_equal(rows, network.positions.forward(windows[:40]))
 
 
 def test_the_prior_pulls_the_candidates_toward_its_pose(database):

@@ -84,35 +84,45 @@ def stacked(stage, networks):
             for name in networks[0]}
 
 
+#: Frames per block of :meth:`PoseNetwork.poses` (bounds its temporary arrays).
+NETWORK_BLOCK = 256
+
+
 class StageEnsemble:
-    """One stage's members, numpy float32: ``forward(x (in,)) -> (M, out)``, each member's
-    output in output units. ``arrays``: the stage's arrays without the ``<stage>_`` prefix."""
+    """One stage's members, numpy float32: :meth:`forward` of input rows -> every member's
+    outputs in output units. ``arrays``: the stage's arrays without the ``<stage>_`` prefix."""
 
     def __init__(self, arrays):
-        self.in_mean = arrays["in_mean"]
-        self.in_scale = arrays["in_scale"]
-        self.layers = [(np.ascontiguousarray(np.swapaxes(arrays[f"w{k}"], 1, 2)), arrays[f"b{k}"])
+        self.in_mean = arrays["in_mean"][:, None, :]
+        self.in_scale = arrays["in_scale"][:, None, :]
+        self.layers = [(np.ascontiguousarray(np.swapaxes(arrays[f"w{k}"], 1, 2)),
+                        arrays[f"b{k}"][:, None, :])
                        for k in range(1, HIDDEN_LAYERS + 2)]  # (M, out, in): one dot per output
-        self.out_mean = arrays["out_mean"]
-        self.out_scale = arrays["out_scale"]
+        self.out_mean = arrays["out_mean"][:, None, :]
+        self.out_scale = arrays["out_scale"][:, None, :]
 
     def __len__(self):
         return len(self.in_mean)
 
-    def member(self, m, x):
-        """Member ``m``'s output ``(out,) float32`` of the input ``x (in,) float32``.
+    def forward(self, x):
+        """Every member's outputs ``(M, n, out) float32`` of the inputs ``x (n, in)`` or ``(M,
+        n, in)`` (member m's own inputs) float32.
 
-        Each layer is one ``einsum`` of dot products, one thread: BLAS would spread a
-        matrix-vector product over threads, which on a busy machine costs far more than it
-        saves (one profile of a 4-take model on a loaded 2-core machine: a step's median 0.97 ms
-        with BLAS on one thread, 39 ms on its default two)."""
-        h = (x - self.in_mean[m]) / self.in_scale[m]
+        Each layer is one ``einsum`` over all members and rows whose every output number is one
+        dot product of a weight row and an input row, summed along the input in the same
+        numpy loop whatever ``n`` is: a row gets the same numbers alone (a live step) or among
+        a block (offline). Not BLAS: its matrix products pick other kernels for other row
+        counts (one row: gemv; few rows: its small-matrix kernel), whose sums round
+        differently, and spread over threads, which on a busy machine costs far more than it
+        saves (a 4-take model on a loaded 2-core machine: a step's median 0.97 ms with BLAS on
+        one thread, 39 ms on its default two)."""
+        h = (x - self.in_mean) / self.in_scale
         last = len(self.layers) - 1
         for k, (w, b) in enumerate(self.layers):
-            h = np.einsum("ji,i->j", w[m], h) + b[m]
+            h = np.einsum("mji,mni->mnj", w, h) + b
             if k < last:
                 np.maximum(h, 0.0, out=h)
-        return h * self.out_scale[m] + self.out_mean[m]
+        return h * self.out_scale + self.out_mean
 
 
 class PoseNetwork:
@@ -125,24 +135,25 @@ class PoseNetwork:
         self.rotations = StageEnsemble({key[4:]: value for key, value in arrays.items()
                                         if key.startswith("rot_")})
 
-    def pose(self, x):
-        """Pose ``(P,) float64`` (each joint's quaternion normalized) of one feature window
-        ``x (D,)``: per member the positions, then the rotations; the members' outputs
-        averaged."""
-        x = np.asarray(x, dtype=np.float32)
-        total = None
-        for m in range(len(self.rotations)):
-            p = self.positions.member(m, x)
-            y = self.rotations.member(m, np.concatenate([x, p]))
-            total = y if total is None else total + y
-        joints = (total / np.float32(len(self.rotations))).astype(np.float64).reshape(-1, 4)
-        norms = np.sqrt(np.add.reduce(joints * joints, axis=-1))
-        return (joints / np.maximum(norms, MIN_SCALE)[:, None]).reshape(-1)
-
     def poses(self, windows):
-        """Poses ``(n, P) float64`` of feature windows ``(n, D)``, frame by frame (each row the
-        numbers :meth:`pose` gives it alone)."""
-        out = np.empty((len(windows), 4 * (self.rotations.out_mean.shape[1] // 4)))
-        for i, x in enumerate(windows):
-            out[i] = self.pose(x)
+        """Poses ``(n, P) float64`` (each joint's quaternion normalized) of feature windows
+        ``windows (n, D)``: per member the positions, then the rotations; the members' outputs
+        averaged. Row by row the same numbers whatever the block (:meth:`StageEnsemble.forward`),
+        ``NETWORK_BLOCK`` frames at a time."""
+        windows = np.asarray(windows, dtype=np.float32)
+        out = np.empty((len(windows), self.rotations.out_mean.shape[2]))
+        for start in range(0, len(windows), NETWORK_BLOCK):
+            out[start:start + NETWORK_BLOCK] = self._block(windows[start:start + NETWORK_BLOCK])
         return out
+
+    def _block(self, x):
+        """:meth:`poses` of ``x (n, D) float32``."""
+        p = self.positions.forward(x)
+        seen = np.concatenate([np.broadcast_to(x, (len(p),) + x.shape), p], axis=2)
+        y = self.rotations.forward(seen)
+        total = y[0]
+        for member in y[1:]:  # summed member after member, as a single frame is
+            total = total + member
+        joints = (total / np.float32(len(y))).astype(np.float64).reshape(len(x), -1, 4)
+        norms = np.sqrt(np.add.reduce(joints * joints, axis=-1))
+        return (joints / np.maximum(norms, MIN_SCALE)[..., None]).reshape(len(x), -1)
