@@ -55,8 +55,8 @@ def blend_poses(poses, weights, reference=None):
     """
     joints = joint_quaternions(poses)
     ref = joints[..., 0, :, :] if reference is None else joint_quaternions(reference)
-    # add.reduce, not einsum: a frame's blend is the same numbers alone or in a batch
-    dots = np.add.reduce(joints * ref[..., None, :, :], axis=-1)
+    # summed in order, not einsum: a frame's blend is the same numbers alone or in a batch
+    dots = quat.dots(joints, ref[..., None, :, :])
     signs = np.where(dots < 0.0, -1.0, 1.0)
     weights = np.asarray(weights, dtype=np.float64)
     blended = np.add.reduce((weights[..., None] * signs)[..., None] * joints, axis=-3)

@@ -123,3 +123,13 @@ def test_identity_shapes():
     assert quat.identity().shape == (4,)
     assert quat.identity(3).shape == (3, 4)
     np.testing.assert_array_equal(quat.identity((2, 5))[..., 0], np.ones((2, 5)))
+
+
+def test_dots_give_the_numbers_of_a_reduction_along_the_last_axis():
+    """quat.dots sums in numpy's order: bit for bit np.add.reduce(a * b, axis=-1), whatever the
+    shape (one quaternion, a pose, a pool of poses) and the scale of the numbers."""
+    rng = np.random.default_rng(4)
+    for shape in ((4,), (1, 4), (21, 4), (50, 12, 4), (3000, 21, 4)):
+        a = rng.normal(size=shape) * np.exp(rng.normal(scale=5.0, size=shape))
+        b = rng.normal(size=shape[-2:] if len(shape) > 2 else shape)
+        assert np.array_equal(quat.dots(a, b), np.add.reduce(a * b, axis=-1)), shape

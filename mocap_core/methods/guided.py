@@ -258,10 +258,16 @@ def heading_free(q):
     """Root quaternions ``(..., 4)`` turned about the vertical (world Y) so that their +Z axis
     points into the Y-Z half-plane of positive Z: the heading removed. Element by element (a
     row gets the same numbers alone or in a batch)."""
-    w, x, y, z = np.moveaxis(np.asarray(q, dtype=np.float64), -1, 0)
+    q = np.asarray(q, dtype=np.float64)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     half = -0.5 * np.arctan2(2.0 * (x * z + w * y), 1.0 - 2.0 * (x * x + y * y))
     c, s = np.cos(half), np.sin(half)
-    return np.stack([c * w - s * y, c * x + s * z, c * y + s * w, c * z - s * x], axis=-1)
+    out = np.empty(q.shape)
+    out[..., 0] = c * w - s * y
+    out[..., 1] = c * x + s * z
+    out[..., 2] = c * y + s * w
+    out[..., 3] = c * z - s * x
+    return out
 
 
 def _positions(skeleton, joints, poses):

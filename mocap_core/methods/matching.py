@@ -50,9 +50,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import quat
 from ..poses import blend_poses, normalize_pose
-from .base import (STANDARDIZATION, Array, ArrayError, Estimator, Param, frames_of, param,
-                   per_frame_factor, rowwise_matmul, standardization)
+from .base import (STANDARDIZATION, Array, ArrayError, Estimator, Param, columns_of, frames_of,
+                   param, per_frame_factor, rowwise_matmul, standardization)
 from .features import FeatureExtractor, take_ranges
 from .neighbours import ListIndex, NeighbourIndex, cached_index, check_lists, coarse_lists
 from .synthesis import FilteredSearchSynthesizer
@@ -294,8 +295,9 @@ class MatchingSynthesizer(FilteredSearchSynthesizer):
         model.check_fitted()
         self._lags = np.arange(len(model.lag_weights_))
         self.prior_weight = float(prior_weight)
-        self._prior_joints = np.ones(model.n_outputs_ // 4, dtype=bool) \
-            if prior_joints is None else np.asarray(prior_joints, dtype=bool)
+        joints = np.ones(model.n_outputs_ // 4, dtype=bool) if prior_joints is None else \
+            np.asarray(prior_joints, dtype=bool)
+        self._prior_columns = columns_of(np.flatnonzero(joints))
         super().__init__(model, smoothing=smoothing)
 
     def reset(self):
@@ -387,11 +389,11 @@ class MatchingSynthesizer(FilteredSearchSynthesizer):
         summed smallest first, so the joints' order does not change the sum."""
         model = self.model
         shown = np.minimum(rows + model.lead_frames_, model.take_end_[rows])
-        poses = model.q_[shown].astype(np.float64).reshape(len(rows), -1, 4)
-        poses = poses[:, self._prior_joints]
-        reference = prior.reshape(-1, 4)[self._prior_joints]
-        cosines = np.abs(np.add.reduce(poses * reference, axis=-1)) / np.sqrt(
-            np.add.reduce(poses * poses, axis=-1))  # stored poses are float16, not quite unit
+        poses = model.q_[shown][:, self._prior_columns].astype(np.float64).reshape(
+            len(rows), -1, 4)
+        reference = prior[self._prior_columns].reshape(-1, 4)
+        cosines = np.abs(quat.dots(poses, reference)) / np.sqrt(
+            quat.dots(poses, poses))  # stored poses are float16, not quite unit
         angles = np.sort(2.0 * np.arccos(np.minimum(cosines, 1.0)), axis=-1)
         return np.add.reduce(angles, axis=-1) / angles.shape[1]
 
