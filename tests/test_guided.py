@@ -157,6 +157,26 @@ def test_the_prior_angle_is_the_mean_joint_angle_without_the_left_out_joints(dat
     assert angle == pytest.approx(0.3 / keep.sum(), abs=1e-3)
 
 
+def test_the_prior_angles_are_summed_smallest_first_one_after_the_other(database):
+    """Each candidate's mean angle is its joints' angles sorted and added in turn (so the joints'
+    order does not change it), bit for bit, for a pool of candidates as for one alone."""
+    model = MotionMatchingModel(lead=0.05).fit(database)
+    synthesizer = MatchingSynthesizer(model, prior_weight=1.0)
+    rows = np.random.default_rng(8).integers(0, len(model.q_), 60)
+    prior = normalize_pose(model.q_[7].astype(np.float64) + 0.1)
+    means = synthesizer._prior_angles(rows, prior)
+    shown = np.minimum(rows + model.lead_frames_, model.take_end_[rows])
+    for row, mean, pose in zip(rows, means, model.q_[shown].astype(np.float64)):
+        joints, reference = pose.reshape(-1, 4), prior.reshape(-1, 4)
+        cosines = [abs(float(np.add.reduce(a * b))) / float(np.sqrt(np.add.reduce(a * a)))
+                   for a, b in zip(joints, reference)]
+        total = 0.0
+        for angle in sorted(2.0 * np.arccos(min(c, 1.0)) for c in cosines):
+            total += angle
+        assert mean == total / len(cosines)
+        assert synthesizer._prior_angles(np.array([row]), prior)[0] == mean
+
+
 def test_heading_free_removes_only_the_turn_about_the_vertical():
     tilt = rotation_vectors_to_quaternions(np.array([0.4, 0.0, 0.2]))
     turns = rotation_vectors_to_quaternions(np.array([[0.0, a, 0.0] for a in (0.0, 1.0, -2.5)]))

@@ -389,13 +389,13 @@ class MatchingSynthesizer(FilteredSearchSynthesizer):
         summed smallest first, so the joints' order does not change the sum."""
         model = self.model
         shown = np.minimum(rows + model.lead_frames_, model.take_end_[rows])
-        poses = model.q_[shown][:, self._prior_columns].astype(np.float64).reshape(
-            len(rows), -1, 4)
+        stored = prior_poses(model, self._prior_columns)
+        poses = stored.planes[shown].transpose(0, 2, 1)  # (m, J, 4), each number a plane
         reference = prior[self._prior_columns].reshape(-1, 4)
-        cosines = np.abs(quat.dots(poses, reference)) / np.sqrt(
-            quat.dots(poses, poses))  # stored poses are float16, not quite unit
+        cosines = np.abs(quat.dots(poses, reference)) / stored.norms[shown]
         angles = np.sort(2.0 * np.arccos(np.minimum(cosines, 1.0)), axis=-1)
-        return np.add.reduce(angles, axis=-1) / angles.shape[1]
+        # added one after the other, whatever the array's layout (a reduction may add pairwise)
+        return np.cumsum(angles, axis=-1)[:, -1] / angles.shape[1]
 
     def _blend(self):
         """Blend of the ``n_blend`` cheapest candidates' poses ``lead`` seconds on (within their
@@ -406,6 +406,33 @@ class MatchingSynthesizer(FilteredSearchSynthesizer):
         shown = np.minimum(best + model.lead_frames_, model.take_end_[best])
         return blend_poses(model.q_[shown].astype(np.float64), weights / weights.sum(),
                            reference=self._previous)
+
+
+class PriorPoses:
+    """A matcher's stored poses ``q (n, 4K)`` (float16) at the pose-vector ``columns (4 J,)`` of
+    its prior joints, laid out for :meth:`MatchingSynthesizer._prior_angles`: ``planes (n, 4,
+    J) float32`` (the stored numbers exactly, each of w, x, y, z a plane, so a candidate pool's
+    dot products are four contiguous products) and ``norms (n, J) float64`` each stored
+    quaternion's length (stored poses are float16, not quite unit), the numbers
+    ``sqrt(quat.dots(p, p))`` gives each of them at run time."""
+
+    def __init__(self, q, columns):
+        self.source = q
+        self.columns = columns
+        poses = q[:, columns].astype(np.float64).reshape(len(q), -1, 4)
+        self.planes = np.ascontiguousarray(poses.transpose(0, 2, 1), dtype=np.float32)
+        self.norms = np.sqrt(quat.dots(poses, poses))
+
+
+def prior_poses(model, columns):
+    """The :class:`PriorPoses` of ``model.q_`` at ``columns``, kept on the model (made again only
+    for other columns or another ``q_``: a new fit or load)."""
+    cache = model.__dict__.get("_prior_poses")
+    if cache is None or cache.source is not model.q_ or not np.array_equal(cache.columns,
+                                                                           columns):
+        cache = PriorPoses(model.q_, columns)
+        model._prior_poses = cache
+    return cache
 
 
 def _pca_projection(centered, n_components):
