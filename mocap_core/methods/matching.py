@@ -298,6 +298,7 @@ class MatchingSynthesizer(FilteredSearchSynthesizer):
         joints = np.ones(model.n_outputs_ // 4, dtype=bool) if prior_joints is None else \
             np.asarray(prior_joints, dtype=bool)
         self._prior_columns = columns_of(np.flatnonzero(joints))
+        # made now rather than on the first frame when the cost needs it
         self._prior_poses = prior_poses(model, self._prior_columns) if self.prior_weight else None
         super().__init__(model, smoothing=smoothing)
 
@@ -390,7 +391,7 @@ class MatchingSynthesizer(FilteredSearchSynthesizer):
         summed smallest first, so the joints' order does not change the sum."""
         model = self.model
         shown = np.minimum(rows + model.lead_frames_, model.take_end_[rows])
-        stored = self._prior_poses
+        stored = self._prior_poses or prior_poses(model, self._prior_columns)
         poses = stored.planes[shown].transpose(0, 2, 1)  # (m, J, 4), each number a plane
         reference = prior[self._prior_columns].reshape(-1, 4)
         cosines = np.abs(quat.dots(poses, reference)) / stored.norms[shown]
