@@ -299,7 +299,7 @@ class MatchingSynthesizer(FilteredSearchSynthesizer):
             np.asarray(prior_joints, dtype=bool)
         self._prior_columns = columns_of(np.flatnonzero(joints))
         # made now rather than on the first frame when the cost needs it
-        self._prior_poses = prior_poses(model, self._prior_columns) if self.prior_weight else None
+        self._prior_planes = prior_planes(model, self._prior_columns) if self.prior_weight else None
         super().__init__(model, smoothing=smoothing)
 
     def reset(self):
@@ -391,10 +391,11 @@ class MatchingSynthesizer(FilteredSearchSynthesizer):
         summed smallest first, so the joints' order does not change the sum."""
         model = self.model
         shown = np.minimum(rows + model.lead_frames_, model.take_end_[rows])
-        stored = self._prior_poses or prior_poses(model, self._prior_columns)
-        poses = stored.planes[shown].transpose(0, 2, 1)  # (m, J, 4), each number a plane
+        stored = self._prior_planes or prior_planes(model, self._prior_columns)
+        poses = stored.planes[shown].astype(np.float64).transpose(0, 2, 1)  # (m, J, 4) view
         reference = prior[self._prior_columns].reshape(-1, 4)
-        cosines = np.abs(quat.dots(poses, reference)) / stored.norms[shown]
+        cosines = np.abs(quat.dots(poses, reference)) / np.sqrt(
+            quat.dots(poses, poses))  # stored poses are float16, not quite unit
         angles = np.sort(2.0 * np.arccos(np.minimum(cosines, 1.0)), axis=-1)
         # added one after the other, whatever the array's layout (a reduction may add pairwise)
         return np.cumsum(angles, axis=-1)[:, -1] / angles.shape[1]
@@ -410,30 +411,26 @@ class MatchingSynthesizer(FilteredSearchSynthesizer):
                            reference=self._previous)
 
 
-class PriorPoses:
-    """A matcher's stored poses ``q (n, 4K)`` (float16) at the pose-vector ``columns (4 J,)`` of
-    its prior joints, laid out for :meth:`MatchingSynthesizer._prior_angles`: ``planes (n, 4,
-    J) float32`` (the stored numbers exactly, each of w, x, y, z a plane, so a candidate pool's
-    dot products are four contiguous products) and ``norms (n, J) float64`` each stored
-    quaternion's length (stored poses are float16, not quite unit), the numbers
-    ``sqrt(quat.dots(p, p))`` gives each of them at run time."""
+class PriorPlanes:
+    """A matcher's stored poses ``q (n, 4K)`` float16 at the pose-vector ``columns (4 J,)`` of
+    its prior joints, each of w, x, y, z a plane: ``planes (n, 4, J) float16`` (the stored
+    numbers; a candidate pool's dot products are then four products of contiguous rows, where
+    numpy sums a short last axis in a loop per quaternion)."""
 
     def __init__(self, q, columns):
         self.source = q
         self.columns = columns
-        poses = q[:, columns].astype(np.float64).reshape(len(q), -1, 4)
-        self.planes = np.ascontiguousarray(poses.transpose(0, 2, 1), dtype=np.float32)
-        self.norms = np.sqrt(quat.dots(poses, poses))
+        self.planes = np.ascontiguousarray(q[:, columns].reshape(len(q), -1, 4).transpose(0, 2, 1))
 
 
-def prior_poses(model, columns):
-    """The :class:`PriorPoses` of ``model.q_`` at ``columns``, kept on the model (made again only
-    for other columns or another ``q_``: a new fit or load)."""
-    cache = model.__dict__.get("_prior_poses")
+def prior_planes(model, columns):
+    """The :class:`PriorPlanes` of ``model.q_`` at ``columns``, kept on the model (made again
+    only for other columns or another ``q_``: a new fit or load)."""
+    cache = model.__dict__.get("_prior_planes")
     if cache is None or cache.source is not model.q_ or not np.array_equal(cache.columns,
                                                                            columns):
-        cache = PriorPoses(model.q_, columns)
-        model._prior_poses = cache
+        cache = PriorPlanes(model.q_, columns)
+        model._prior_planes = cache
     return cache
 
 
