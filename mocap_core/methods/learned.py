@@ -149,7 +149,9 @@ class PoseNetwork:
     def _block(self, x):
         """:meth:`poses` of ``x (n, D) float32``."""
         p = self.positions.forward(x)
-        seen = np.concatenate([np.broadcast_to(x, (len(p),) + x.shape), p], axis=2)
+        seen = np.empty(p.shape[:2] + (x.shape[1] + p.shape[2],), dtype=np.float32)
+        seen[:, :, :x.shape[1]] = x  # every member sees the window, then its own positions
+        seen[:, :, x.shape[1]:] = p
         y = self.rotations.forward(seen)
         total = y[0]
         for member in y[1:]:  # summed member after member, as a single frame is

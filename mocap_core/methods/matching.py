@@ -354,9 +354,10 @@ class MatchingSynthesizer(FilteredSearchSynthesizer):
         newest = terms.before + i
         recent = terms.history[newest::-1][:len(self._lags)]
         pool = np.concatenate((advanced, new))
-        distances = np.concatenate((self._moved_distances(advanced, self._distances[moved],
-                                                          recent[0]),
-                                    self._lag_distances(new, recent)))
+        distances = np.zeros((len(pool), len(self._lags)))
+        self._moved_distances(advanced, self._distances[moved], recent[0],
+                              distances[:len(advanced)])
+        self._lag_distances(new, recent, distances[len(advanced):])
         costs = distances[:, :len(recent)] @ model.lag_weights_[:len(recent)]
         if terms.prior is not None and self.prior_weight:
             costs = costs + self.prior_weight * self._prior_angles(pool, terms.prior[i])
@@ -365,25 +366,22 @@ class MatchingSynthesizer(FilteredSearchSynthesizer):
         self.costs = costs[keep]
         self._distances = distances[keep]
 
-    def _moved_distances(self, rows, previous, z):
-        """Lag distances ``(a, H)`` of candidates ``rows (a,)`` moved on from the ones of
-        ``previous (a, H)`` lag distances, the newest input ``z (d,)`` at lag 0."""
-        out = np.empty((len(rows), len(self._lags)))
+    def _moved_distances(self, rows, previous, z, out):
+        """Into ``out (a, H)``: the lag distances of candidates ``rows (a,)`` moved on from the
+        ones of ``previous (a, H)`` lag distances, the newest input ``z (d,)`` at lag 0."""
         diff = self.model.features_[rows] - z
         out[:, 0] = np.sqrt(np.add.reduce(diff * diff, axis=-1))
         out[:, 1:] = previous[:, :-1]
-        return out
 
-    def _lag_distances(self, rows, recent):
-        """``|z_{t-h} - Z_{row-h}|`` ``(f, H)`` of ``rows (f,)`` for the ``recent (h, d)`` inputs
-        (newest first; database frames clamped at their take's start; 0 beyond ``h``)."""
+    def _lag_distances(self, rows, recent, out):
+        """Into ``out (f, H)`` (zeros): ``|z_{t-h} - Z_{row-h}|`` of ``rows (f,)`` for the
+        ``recent (h, d)`` inputs (newest first; database frames clamped at their take's start;
+        0 beyond ``h``)."""
         model = self.model
         n = len(recent)
-        out = np.zeros((len(rows), len(self._lags)))
         past = np.maximum(rows[:, None] - self._lags[None, :n], model.take_start_[rows][:, None])
         diff = model.features_[past] - recent[None]
         out[:, :n] = np.sqrt(np.add.reduce(diff * diff, axis=-1))
-        return out
 
     def _prior_angles(self, rows, prior):
         """Mean angle ``(m,)`` rad over ``prior_joints`` between the shown poses (``lead`` on,
