@@ -50,9 +50,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import quat
 from ..poses import blend_poses, normalize_pose
-from .base import (STANDARDIZATION, Array, ArrayError, Estimator, Param, frames_of, param,
-                   per_frame_factor, rowwise_matmul, standardization)
+from .base import (STANDARDIZATION, Array, ArrayError, Estimator, Param, columns_of, frames_of,
+                   param, per_frame_factor, rowwise_matmul, standardization)
 from .features import FeatureExtractor, take_ranges
 from .neighbours import ListIndex, NeighbourIndex, cached_index, check_lists, coarse_lists
 from .synthesis import FilteredSearchSynthesizer
@@ -294,8 +295,11 @@ class MatchingSynthesizer(FilteredSearchSynthesizer):
         model.check_fitted()
         self._lags = np.arange(len(model.lag_weights_))
         self.prior_weight = float(prior_weight)
-        self._prior_joints = np.ones(model.n_outputs_ // 4, dtype=bool) \
-            if prior_joints is None else np.asarray(prior_joints, dtype=bool)
+        joints = np.ones(model.n_outputs_ // 4, dtype=bool) if prior_joints is None else \
+            np.asarray(prior_joints, dtype=bool)
+        self._prior_columns = columns_of(np.flatnonzero(joints))
+        # made now rather than on the first frame when the cost needs it
+        self._prior_planes = prior_planes(model, self._prior_columns) if self.prior_weight else None
         super().__init__(model, smoothing=smoothing)
 
     def reset(self):
@@ -350,9 +354,10 @@ class MatchingSynthesizer(FilteredSearchSynthesizer):
         newest = terms.before + i
         recent = terms.history[newest::-1][:len(self._lags)]
         pool = np.concatenate((advanced, new))
-        distances = np.concatenate((self._moved_distances(advanced, self._distances[moved],
-                                                          recent[0]),
-                                    self._lag_distances(new, recent)))
+        distances = np.zeros((len(pool), len(self._lags)))
+        self._moved_distances(advanced, self._distances[moved], recent[0],
+                              distances[:len(advanced)])
+        self._lag_distances(new, recent, distances[len(advanced):])
         costs = distances[:, :len(recent)] @ model.lag_weights_[:len(recent)]
         if terms.prior is not None and self.prior_weight:
             costs = costs + self.prior_weight * self._prior_angles(pool, terms.prior[i])
@@ -361,25 +366,22 @@ class MatchingSynthesizer(FilteredSearchSynthesizer):
         self.costs = costs[keep]
         self._distances = distances[keep]
 
-    def _moved_distances(self, rows, previous, z):
-        """Lag distances ``(a, H)`` of candidates ``rows (a,)`` moved on from the ones of
-        ``previous (a, H)`` lag distances, the newest input ``z (d,)`` at lag 0."""
-        out = np.empty((len(rows), len(self._lags)))
+    def _moved_distances(self, rows, previous, z, out):
+        """Into ``out (a, H)``: the lag distances of candidates ``rows (a,)`` moved on from the
+        ones of ``previous (a, H)`` lag distances, the newest input ``z (d,)`` at lag 0."""
         diff = self.model.features_[rows] - z
         out[:, 0] = np.sqrt(np.add.reduce(diff * diff, axis=-1))
         out[:, 1:] = previous[:, :-1]
-        return out
 
-    def _lag_distances(self, rows, recent):
-        """``|z_{t-h} - Z_{row-h}|`` ``(f, H)`` of ``rows (f,)`` for the ``recent (h, d)`` inputs
-        (newest first; database frames clamped at their take's start; 0 beyond ``h``)."""
+    def _lag_distances(self, rows, recent, out):
+        """Into ``out (f, H)`` (zeros): ``|z_{t-h} - Z_{row-h}|`` of ``rows (f,)`` for the
+        ``recent (h, d)`` inputs (newest first; database frames clamped at their take's start;
+        0 beyond ``h``)."""
         model = self.model
         n = len(recent)
-        out = np.zeros((len(rows), len(self._lags)))
         past = np.maximum(rows[:, None] - self._lags[None, :n], model.take_start_[rows][:, None])
         diff = model.features_[past] - recent[None]
         out[:, :n] = np.sqrt(np.add.reduce(diff * diff, axis=-1))
-        return out
 
     def _prior_angles(self, rows, prior):
         """Mean angle ``(m,)`` rad over ``prior_joints`` between the shown poses (``lead`` on,
@@ -387,13 +389,14 @@ class MatchingSynthesizer(FilteredSearchSynthesizer):
         summed smallest first, so the joints' order does not change the sum."""
         model = self.model
         shown = np.minimum(rows + model.lead_frames_, model.take_end_[rows])
-        poses = model.q_[shown].astype(np.float64).reshape(len(rows), -1, 4)
-        poses = poses[:, self._prior_joints]
-        reference = prior.reshape(-1, 4)[self._prior_joints]
-        cosines = np.abs(np.add.reduce(poses * reference, axis=-1)) / np.sqrt(
-            np.add.reduce(poses * poses, axis=-1))  # stored poses are float16, not quite unit
+        stored = self._prior_planes or prior_planes(model, self._prior_columns)
+        poses = stored.planes[shown].astype(np.float64).transpose(0, 2, 1)  # (m, J, 4) view
+        reference = prior[self._prior_columns].reshape(-1, 4)
+        cosines = np.abs(quat.dots(poses, reference)) / np.sqrt(
+            quat.dots(poses, poses))  # stored poses are float16, not quite unit
         angles = np.sort(2.0 * np.arccos(np.minimum(cosines, 1.0)), axis=-1)
-        return np.add.reduce(angles, axis=-1) / angles.shape[1]
+        # added one after the other, whatever the array's layout (a reduction may add pairwise)
+        return np.cumsum(angles, axis=-1)[:, -1] / angles.shape[1]
 
     def _blend(self):
         """Blend of the ``n_blend`` cheapest candidates' poses ``lead`` seconds on (within their
@@ -404,6 +407,29 @@ class MatchingSynthesizer(FilteredSearchSynthesizer):
         shown = np.minimum(best + model.lead_frames_, model.take_end_[best])
         return blend_poses(model.q_[shown].astype(np.float64), weights / weights.sum(),
                            reference=self._previous)
+
+
+class PriorPlanes:
+    """A matcher's stored poses ``q (n, 4K)`` float16 at the pose-vector ``columns (4 J,)`` of
+    its prior joints, each of w, x, y, z a plane: ``planes (n, 4, J) float16`` (the stored
+    numbers; a candidate pool's dot products are then four products of contiguous rows, where
+    numpy sums a short last axis in a loop per quaternion)."""
+
+    def __init__(self, q, columns):
+        self.source = q
+        self.columns = columns
+        self.planes = np.ascontiguousarray(q[:, columns].reshape(len(q), -1, 4).transpose(0, 2, 1))
+
+
+def prior_planes(model, columns):
+    """The :class:`PriorPlanes` of ``model.q_`` at ``columns``, kept on the model (made again
+    only for other columns or another ``q_``: a new fit or load)."""
+    cache = model.__dict__.get("_prior_planes")
+    if cache is None or cache.source is not model.q_ or not np.array_equal(cache.columns,
+                                                                           columns):
+        cache = PriorPlanes(model.q_, columns)
+        model._prior_planes = cache
+    return cache
 
 
 def _pca_projection(centered, n_components):
