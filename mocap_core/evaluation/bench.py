@@ -1,8 +1,9 @@
 """Synthesis benchmark of a model file: per-frame latency, offline throughput, load time, memory.
 
 Figures are measured and printed, never asserted (speed targets are checked by reading them):
-on the 2-core machine with a 5,000-frame model the per-frame latency should have a median of at
-most :data:`TARGET_MEDIAN_MS` and a 99th percentile of at most :data:`TARGET_P99_MS`.
+on the 2-core machine with the default model of all the embedded takes the per-frame latency
+should have a median of at most :data:`TARGET_MEDIAN_MS` and a 99th percentile of at most
+:data:`TARGET_P99_MS`, and offline synthesis should reach :data:`TARGET_RUN_FPS`.
 
 The input is realistic: sensor frames simulated from the embedded test takes of the fixed split
 (``data/splits.json``), through the model's own layout, with a seed no training take used.
@@ -16,6 +17,8 @@ import numpy as np
 
 TARGET_MEDIAN_MS = 0.5
 TARGET_P99_MS = 2.0
+#: Offline throughput target, frames/s.
+TARGET_RUN_FPS = 5000.0
 BENCH_SEED = 4242
 WARMUP_FRAMES = 50
 LOAD_REPEATS = 5
@@ -91,7 +94,7 @@ def benchmark_model(path, n_frames=3000):
     ``step_median_ms``, ``step_p99_ms``, ``step_max_ms`` (per-frame ``step``), ``run_fps``
     (offline ``run`` throughput, frames/s), ``peak_traced_mib`` (tracemalloc peak of load + run),
     ``max_rss_mib`` (the process's peak resident set so far), and the targets
-    ``target_median_ms``, ``target_p99_ms``.
+    ``target_median_ms``, ``target_p99_ms``, ``target_run_fps``.
     """
     from ..modelfile import load_model
 
@@ -118,6 +121,7 @@ def benchmark_model(path, n_frames=3000):
         "max_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "target_median_ms": TARGET_MEDIAN_MS,
         "target_p99_ms": TARGET_P99_MS,
+        "target_run_fps": TARGET_RUN_FPS,
     }
 
 
@@ -133,13 +137,15 @@ def format_benchmark(figures):
         f"{trained if trained is not None else 'unknown'} training frames; "
         f"{figures['frames']} sensor frames synthesized",
         f"per-frame step  median {figures['step_median_ms']:.3f} ms  (target <= "
-        f"{figures['target_median_ms']:g} ms for a 5,000-frame model on 2 cores: "
+        f"{figures['target_median_ms']:g} ms for the default model on 2 cores: "
         f"{_verdict(figures['step_median_ms'], figures['target_median_ms'])})",
         f"per-frame step  p99    {figures['step_p99_ms']:.3f} ms  (target <= "
         f"{figures['target_p99_ms']:g} ms: "
         f"{_verdict(figures['step_p99_ms'], figures['target_p99_ms'])}); "
         f"max {figures['step_max_ms']:.3f} ms",
-        f"offline run     {figures['run_fps']:.0f} frames/s",
+        f"offline run     {figures['run_fps']:.0f} frames/s  (target >= "
+        f"{figures['target_run_fps']:,.0f}: "
+        f"{_verdict(figures['target_run_fps'], figures['run_fps'])})",
         f"model load      {figures['load_ms']:.1f} ms",
         f"peak memory     {figures['peak_traced_mib']:.1f} MiB traced (load + run), "
         f"{figures['max_rss_mib']:.0f} MiB max RSS of the process",
