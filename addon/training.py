@@ -68,9 +68,13 @@ class TrainingJob(TrainingProcess):
         inputs = _input_paths(inputs)
         if not inputs:
             raise ValueError("no training data given")
-        self.output_path = Path(output_path)
-        super().__init__(TrainingSpec(inputs=inputs, method=method, output=str(self.output_path),
+        super().__init__(TrainingSpec(inputs=inputs, method=method, output=str(Path(output_path)),
                                       params=dict(params), seed=int(seed)))
+
+    @property
+    def output_path(self):
+        """The model file the child writes, as a Path."""
+        return Path(self.spec.output)
 
     @property
     def inputs(self):

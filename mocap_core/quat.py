@@ -60,7 +60,7 @@ def as_unit(q):
 def norms(q):
     """Euclidean length of each ``q (..., 4)`` -> ``(..., 1)`` float64 (as ``np.linalg.norm``
     along the last axis, with fewer Python calls)."""
-    return np.sqrt(np.add.reduce(q * q, axis=-1, keepdims=True))
+    return np.sqrt(dots(q, q))[..., None]
 
 
 def dots(q1, q2):
@@ -107,8 +107,7 @@ def make_continuous(q):
 def align_to(q, reference):
     """Flip each ``q (..., 4)`` into the hemisphere of ``reference`` (broadcast): ``(..., 4)``."""
     q = np.asarray(q, dtype=np.float64)
-    dots = np.add.reduce(q * np.asarray(reference, dtype=np.float64), axis=-1, keepdims=True)
-    return np.where(dots < 0.0, -q, q)
+    return np.where(dots(q, np.asarray(reference, dtype=np.float64))[..., None] < 0.0, -q, q)
 
 
 def angle_between(q1, q2):

@@ -338,6 +338,6 @@ def mix(a, b, weight):
     """Joint by joint ``normalize((1 - weight) a + weight b)`` of poses ``(4K,)``, ``b`` first
     flipped into ``a``'s hemisphere."""
     ja, jb = a.reshape(-1, 4), b.reshape(-1, 4)
-    sign = np.where(np.add.reduce(ja * jb, axis=-1) < 0.0, -weight, weight)
+    sign = np.where(quat.dots(ja, jb) < 0.0, -weight, weight)
     joints = (1.0 - weight) * ja + sign[:, None] * jb
-    return (joints / np.sqrt(np.add.reduce(joints * joints, axis=-1))[:, None]).reshape(-1)
+    return (joints / np.sqrt(quat.dots(joints, joints))[:, None]).reshape(-1)

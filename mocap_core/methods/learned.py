@@ -23,6 +23,7 @@ import warnings
 
 import numpy as np
 
+from .. import quat
 from .base import Array
 
 #: Hidden layers of every network.
@@ -157,5 +158,5 @@ class PoseNetwork:
         for member in y[1:]:  # summed member after member, as a single frame is
             total = total + member
         joints = (total / np.float32(len(y))).astype(np.float64).reshape(len(x), -1, 4)
-        norms = np.sqrt(np.add.reduce(joints * joints, axis=-1))
+        norms = np.sqrt(quat.dots(joints, joints))
         return (joints / np.maximum(norms, MIN_SCALE)[..., None]).reshape(len(x), -1)

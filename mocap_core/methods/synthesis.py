@@ -282,7 +282,7 @@ class PoseFilter:
         keep = 1.0 - self.smoothing
         for k, previous in enumerate(self._stages):
             if previous is not None:  # keep * (x flipped into previous's hemisphere)
-                dots = np.add.reduce(joints * previous, axis=-1, keepdims=True)
+                dots = quat.dots(joints, previous)[..., None]
                 joints = np.where(dots < 0.0, -keep, keep) * joints + self.smoothing * previous
             self._stages[k] = joints
         return joints.reshape(x.shape)
