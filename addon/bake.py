@@ -26,16 +26,17 @@ def retargeter_for(obj, package, bone_map):
 def synthesize(package, frames, progress=None):
     """Poses ``(n, 4K)`` for sensor ``frames (n, C)`` g with a fresh synthesizer of the model.
 
-    ``progress``: optional callable given the fraction done (0..1) after each chunk.
+    ``progress``: optional callable given the fraction done (0..1) after each chunk of
+    ``CHUNK_FRAMES`` (the synthesizer's :meth:`~mocap_core.methods.synthesis.Synthesizer.run_chunks`:
+    the next chunk's offloaded terms computed meanwhile).
     """
     synthesizer = package.model.synthesizer()
     frames = np.asarray(frames, dtype=np.float32)
     poses = np.empty((len(frames), 4 * len(package.joint_names)))
-    for start in range(0, len(frames), CHUNK_FRAMES):
-        stop = min(start + CHUNK_FRAMES, len(frames))
-        poses[start:stop] = synthesizer.run(frames[start:stop])
+    for start, chunk in synthesizer.run_chunks(frames, CHUNK_FRAMES):
+        poses[start:start + len(chunk)] = chunk
         if progress is not None:
-            progress(stop / len(frames))
+            progress((start + len(chunk)) / len(frames))
     return poses
 
 

@@ -6,6 +6,7 @@ import argparse
 import json
 import subprocess
 import sys
+import threading
 
 import numpy as np
 import pytest
@@ -303,6 +304,24 @@ def check_run_equals_steps(model, frames):
     pieces = [synthesizer.run(frames[a:b]) for a, b in ((0, 1), (1, 38), (38, 200),
                                                         (200, len(frames)))]
     np.testing.assert_array_equal(np.concatenate(pieces), offline)
+    check_chunked_run_equals(synthesizer, frames, offline)
+
+
+def check_chunked_run_equals(synthesizer, frames, offline):
+    """``run_chunks`` in chunks of 37 frames gives ``offline`` chunk by chunk; a synthesizer
+    that offloads computes its offloaded terms in another thread, in order."""
+    threads, offload = [], synthesizer.offload
+    def recorded(part):
+        threads.append((threading.current_thread() is threading.main_thread(), len(part)))
+        return offload(part)
+    synthesizer.offload = recorded
+    synthesizer.reset()
+    chunks = list(synthesizer.run_chunks(frames, 37))
+    del synthesizer.offload
+    assert [start for start, _ in chunks] == list(range(0, len(frames), 37))
+    np.testing.assert_array_equal(np.concatenate([poses for _, poses in chunks]), offline)
+    expected = [(False, len(poses)) for _, poses in chunks] if synthesizer.offloads else []
+    assert threads == expected
 
 
 def test_an_older_model_file_asks_to_retrain(model_files, tmp_path):

@@ -21,7 +21,9 @@ positions and sensor layout, the mounts perturbed as the evaluation perturbs hel
 its joints in the skeleton's order (so the database's joint order changes nothing). Runtime
 numpy only; the feature windows, the network's poses and the matchers' fresh neighbours of a
 block of frames are computed at once (:meth:`GuidedSynthesizer.frame_terms`), the pools, blends
-and filter frame by frame: ``run`` gives bit for bit what ``step`` gives.
+and filter frame by frame: ``run`` gives bit for bit what ``step`` gives. Offline the network is
+:meth:`GuidedSynthesizer.offload`: ``run`` computes the next chunk's poses in a second thread
+while this one works through the current chunk.
 
 Measured with ``scripts/tune_methods.py`` (seeds 2001-2003; body angle error, deg): on the
 validation takes 12.15 (``parts`` 13.62, the mean pose 22.45: 0.54 of it), in 5-fold
@@ -311,10 +313,17 @@ class GuidedSynthesizer(Synthesizer):
         self.filter.reset()
         self._features = self.model.extractor().stream()
 
-    def frame_terms(self, frames):
+    offloads = True  # the network's products leave the interpreter to the sequential part
+
+    def offload(self, frames):
+        """The network's poses ``(n, 4K) float64`` of the next sensor frames ``frames (n, C)``
+        g, root heading-free (advances the network's feature stream)."""
+        return self._root_free(self.model.network_.poses(self._features.steps(frames)))
+
+    def frame_terms(self, frames, offloaded=None):
         """The :class:`GuidedTerms` of the next sensor frames ``frames (n, C)`` g (advances the
-        feature streams, not the pools)."""
-        poses = self._root_free(self.model.network_.poses(self._features.steps(frames)))
+        feature streams, not the pools); ``offloaded``: their :meth:`offload`."""
+        poses = self.offload(frames) if offloaded is None else offloaded
         terms = self.parts.frame_terms(frames)
         self.parts.set_priors(terms, poses)
         return GuidedTerms(terms, poses)

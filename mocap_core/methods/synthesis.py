@@ -21,10 +21,17 @@ a learned per-frame term belongs here too), computed for a whole block of frames
 ``step(c)`` is the same two calls on a block of one frame, so ``run(frames)`` gives exactly,
 bit for bit, what ``step`` in a loop gives from the same state: every batched computation gives
 a row the same numbers alone or in a batch (:func:`~.base.rowwise_matmul`, the neighbour
-indexes' exact ranking).
+indexes' exact ranking). ``run`` takes its frames ``RUN_CHUNK`` at a time; a synthesizer whose
+terms hold a part that numpy computes in large operations (a network's products: numpy lets go
+of the interpreter there) names it ``offload(frames)``, and ``run`` computes the next chunk's in
+a second thread while this one works through the current chunk, the sequential part's many
+small numpy calls and all (measured on ``guided``: its network then costs the offline run
+almost nothing; the neighbour searches, many small calls themselves, would only contend).
 """
 
 from collections import deque
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import nullcontext
 from functools import lru_cache
 
 import numpy as np
@@ -36,6 +43,9 @@ from .base import frames_of, per_frame_factor
 
 #: Longest output history of the quadratic extrapolation, s.
 MAX_HISTORY_S = 2.0
+#: Frames whose terms :meth:`Synthesizer.run` computes at once, the next chunk's while the
+#: current one advances.
+RUN_CHUNK = 256
 
 
 @lru_cache(maxsize=64)
@@ -64,6 +74,18 @@ def quadratic_prediction(history):
     if history.ndim != 2 or len(history) == 0:
         raise ValueError(f"expected a history (h, D) with h >= 1, got {history.shape}")
     return _extrapolation_weights(len(history)) @ history
+
+
+def single_threaded_blas():
+    """Context manager holding BLAS to one thread while ``run`` offloads (its matrix products
+    here are the neighbour searches' scores, which a second BLAS thread does not speed up: it
+    would only fight the offloading thread for the other core); nothing without threadpoolctl
+    (scikit-learn's dependency: runtime needs numpy only)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 class Synthesizer:
@@ -97,10 +119,36 @@ class Synthesizer:
         """
         frames = self.check_frames(frames)
         out = np.empty((len(frames), self.model.n_outputs_))
-        if len(frames) == 0:
-            return out
-        terms = self.frame_terms(frames)
-        for i in range(len(frames)):
+        for start, poses in self.run_chunks(frames):
+            out[start:start + len(poses)] = poses
+        return out
+
+    def run_chunks(self, frames, chunk=RUN_CHUNK):
+        """Yield ``(start, poses (m, 4K) float64)`` for each ``chunk`` frames of sensor frames
+        ``frames (n, C)`` from ``start`` on, what :meth:`run` gives; the next chunk's
+        :meth:`offload` is computed in a second thread meanwhile."""
+        frames = self.check_frames(frames)
+        starts = range(0, len(frames), chunk)
+        if len(starts) <= 1 or not self.offloads:
+            for start in starts:
+                part = frames[start:start + chunk]
+                yield start, self._advance_all(self.frame_terms(part), len(part))
+            return
+        with ThreadPoolExecutor(1, thread_name_prefix="synthesis") as worker:
+            pending = worker.submit(self.offload, frames[:chunk])
+            for start in starts:
+                part = frames[start:start + chunk]
+                offloaded = pending.result()
+                if start + chunk < len(frames):
+                    pending = worker.submit(self.offload, frames[start + chunk:start + 2 * chunk])
+                with single_threaded_blas():  # not while the caller has the chunk
+                    poses = self._advance_all(self.frame_terms(part, offloaded), len(part))
+                yield start, poses
+
+    def _advance_all(self, terms, n):
+        """Poses ``(n, 4K) float64`` of the ``n`` frames of ``terms``, advanced in turn."""
+        out = np.empty((n, self.model.n_outputs_))
+        for i in range(n):
             out[i] = self.advance(terms, i)
         return out
 
@@ -120,9 +168,18 @@ class Synthesizer:
                              f"got {frames.shape}")
         return frames
 
-    def frame_terms(self, frames):
+    #: Whether :meth:`offload` computes a part of the terms (then ``frame_terms`` takes it).
+    offloads = False
+
+    def offload(self, frames):
+        """The part of the terms of ``frames (n, C)`` that ``run`` may compute in another
+        thread, chunk after chunk in order (``offloads``: there is one): it may keep state of
+        its own (a feature stream), never the sequential part's."""
+        raise NotImplementedError
+
+    def frame_terms(self, frames, offloaded=None):
         """The per-frame part of ``frames (n, C)``, indexable by frame (default: the per-frame
-        poses ``(n, 4K)``)."""
+        poses ``(n, 4K)``); ``offloaded``: their :meth:`offload`, when computed already."""
         return self._frame_poses(frames)
 
     def _frame_poses(self, frames):
