@@ -55,7 +55,8 @@ from ..poses import blend_poses, normalize_pose
 from .base import (STANDARDIZATION, Array, ArrayError, Estimator, Param, columns_of, frames_of,
                    param, per_frame_factor, rowwise_matmul, standardization)
 from .features import FeatureExtractor, take_ranges
-from .neighbours import ListIndex, NeighbourIndex, cached_index, check_lists, coarse_lists
+from .neighbours import (ListIndex, NeighbourIndex, cached_index, check_lists, coarse_lists,
+                         squared_distances_of)
 from .synthesis import FilteredSearchSynthesizer
 
 #: Trajectory costs below this count as this (the blend weights are ``1 / cost``).
@@ -369,8 +370,7 @@ class MatchingSynthesizer(FilteredSearchSynthesizer):
     def _moved_distances(self, rows, previous, z, out):
         """Into ``out (a, H)``: the lag distances of candidates ``rows (a,)`` moved on from the
         ones of ``previous (a, H)`` lag distances, the newest input ``z (d,)`` at lag 0."""
-        diff = self.model.features_[rows] - z
-        out[:, 0] = np.sqrt(np.add.reduce(diff * diff, axis=-1))
+        out[:, 0] = np.sqrt(squared_distances_of(self.model.features_, rows, z))
         out[:, 1:] = previous[:, :-1]
 
     def _lag_distances(self, rows, recent, out):
@@ -380,8 +380,7 @@ class MatchingSynthesizer(FilteredSearchSynthesizer):
         model = self.model
         n = len(recent)
         past = np.maximum(rows[:, None] - self._lags[None, :n], model.take_start_[rows][:, None])
-        diff = model.features_[past] - recent[None]
-        out[:, :n] = np.sqrt(np.add.reduce(diff * diff, axis=-1))
+        out[:, :n] = np.sqrt(squared_distances_of(model.features_, past, recent[None]))
 
     def _prior_angles(self, rows, prior):
         """Mean angle ``(m,)`` rad over ``prior_joints`` between the shown poses (``lead`` on,

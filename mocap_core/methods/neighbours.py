@@ -280,11 +280,21 @@ def within_margin_of(scores, error, k):
     return columns if len(columns) >= k else np.argpartition(scores, k - 1)[:k]
 
 
+def squared_distances_of(points, rows, queries):
+    """Squared float64 distances ``(...)`` between ``points[rows] (..., d)`` and ``queries``
+    (broadcast to them), each from its own point and query, summed along d in numpy's own order
+    (the same numbers alone or in a batch). The points are widened to float64 before the
+    difference: float32 minus float64 costs numpy a buffered cast, 2-3 times slower."""
+    diff = points[rows].astype(np.float64, copy=False)
+    diff -= queries
+    diff *= diff
+    return np.add.reduce(diff, axis=-1)
+
+
 def exact_nearest_of(x, points, rows, k):
     """:func:`exact_nearest` of one query ``x (d,)`` and its candidate ``rows (w,)`` -> ``(indices
     (k,) int64, distances (k,) float64)``: the same numbers as in a batch."""
-    diff = points[rows] - x  # float64, as in a batch
-    squared = np.add.reduce(diff * diff, axis=-1)
+    squared = squared_distances_of(points, rows, x)
     best = np.lexsort((rows, squared))[:k]
     return rows[best], np.sqrt(squared[best])
 
@@ -295,8 +305,7 @@ def exact_nearest(queries, points, rows, valid, k):
     ``(indices (b, k) int64, distances (b, k) float64)``. Each distance is computed from its own
     row and query only, so a query gets the same numbers alone or in a batch."""
     rows = np.asarray(rows, dtype=np.int64)
-    diff = points[rows] - queries[:, None, :]  # float64
-    squared = np.add.reduce(diff * diff, axis=-1)
+    squared = squared_distances_of(points, rows, queries[:, None, :])
     squared[~valid] = np.inf
     best = np.lexsort((rows, squared), axis=-1)[:, :k]
     return (np.take_along_axis(rows, best, axis=1),
