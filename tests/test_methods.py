@@ -322,6 +322,8 @@ def check_chunked_run_equals(synthesizer, frames, offline):
     np.testing.assert_array_equal(np.concatenate([poses for _, poses in chunks]), offline)
     expected = [(False, len(poses)) for _, poses in chunks] if synthesizer.offloads else []
     assert threads == expected
+    with pytest.raises(ValueError, match="chunk must be at least 1"):
+        next(synthesizer.run_chunks(frames, 0))
 
 
 def test_an_older_model_file_asks_to_retrain(model_files, tmp_path):

@@ -128,6 +128,8 @@ class Synthesizer:
         ``frames (n, C)`` from ``start`` on, what :meth:`run` gives; the next chunk's
         :meth:`offload` is computed in a second thread meanwhile."""
         frames = self.check_frames(frames)
+        if int(chunk) < 1:
+            raise ValueError(f"chunk must be at least 1 frame, got {chunk}")
         starts = range(0, len(frames), chunk)
         if len(starts) <= 1 or not self.offloads:
             for start in starts:
