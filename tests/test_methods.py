@@ -311,6 +311,7 @@ def check_chunked_run_equals(synthesizer, frames, offline):
     """``run_chunks`` in chunks of 37 frames gives ``offline`` chunk by chunk; a synthesizer
     that offloads computes its offloaded terms in another thread, in order."""
     threads, offload = [], synthesizer.offload
+
     def recorded(part):
         threads.append((threading.current_thread() is threading.main_thread(), len(part)))
         return offload(part)
