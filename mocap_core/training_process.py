@@ -200,6 +200,10 @@ def _stop_with_parent():
     def interrupt_once(*_args):
         if not stopping.is_set():
             stopping.set()
+            # ignored from now on: Python's shutdown puts its own handlers back to the default,
+            # which would let the parent's late SIGTERM kill the child (status -15, not 130)
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
             raise SystemExit(STOPPED_STATUS)
 
     def wait_for_end_of_stdin():

@@ -86,3 +86,29 @@ def test_the_child_ends_when_its_parent_dies(tmp_path, cmu_dir, stage):
         if running(child):
             os.kill(child, signal.SIGKILL)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_stopping_child_is_not_killed_by_its_parents_late_sigterms(tmp_path):
+    """The parent cancels by closing stdin and sending SIGTERM; the child stops by itself
+    (exit status 130) however late the SIGTERMs come, even while Python shuts down (whose
+    clean-up puts the default handlers back: a SIGTERM there killed the child, status -15)."""
+    output = tmp_path / "model.npz"
+    spec = TrainingSpec(inputs=shortest(2), method="guided", output=str(output),
+                        params={"members": 1, "epochs": 1000})
+    child = subprocess.Popen([sys.executable, "-m", CHILD_MODULE], env=child_environment(),
+                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    child.stdin.write(json.dumps(asdict(spec)) + "\n")
+    child.stdin.flush()
+    for line in child.stdout:
+        if json.loads(line) == {"stage": "fitting the model"}:
+            break
+    time.sleep(1.0)  # the networks are training
+    child.stdin.close()
+    deadline = time.monotonic() + 60.0
+    while child.poll() is None:
+        assert time.monotonic() < deadline, "the child did not stop"
+        child.send_signal(signal.SIGTERM)
+        time.sleep(0.0005)
+    child.stdout.close()
+    assert child.returncode == 130
+    assert list(tmp_path.iterdir()) == []
