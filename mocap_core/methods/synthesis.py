@@ -118,6 +118,8 @@ class Synthesizer:
         Continues from the current state (call :meth:`reset` first for a fresh track).
         """
         frames = self.check_frames(frames)
+        if 0 < len(frames) <= RUN_CHUNK:  # one chunk (a live tick's frames): straight through
+            return self._advance_all(self.frame_terms(frames), len(frames))
         out = np.empty((len(frames), self.model.n_outputs_))
         for start, poses in self.run_chunks(frames):
             out[start:start + len(poses)] = poses
