@@ -27,8 +27,8 @@ def synthesize(package, frames, progress=None):
     """Poses ``(n, 4K)`` for sensor ``frames (n, C)`` g with a fresh synthesizer of the model.
 
     ``progress``: optional callable given the fraction done (0..1) after each chunk of
-    ``CHUNK_FRAMES`` frames (the synthesizer's ``run_chunks``: the next chunk's offloaded
-    terms are computed meanwhile).
+    ``CHUNK_FRAMES`` frames (the synthesizer's ``run_chunks``: the terms in blocks of chunks,
+    the next block's offloaded terms computed meanwhile).
     """
     synthesizer = package.model.synthesizer()
     frames = np.asarray(frames, dtype=np.float32)

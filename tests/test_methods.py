@@ -17,6 +17,7 @@ from mocap_core.commands.model import training_params
 from mocap_core.data import cmu_index
 from mocap_core.errors import MocapError, ModelFileError
 from mocap_core.methods.base import Estimator, NotFittedError, Param
+from mocap_core.methods.synthesis import TERMS_BLOCK, term_blocks
 from model_data import rewrite_model_file as rewrite
 
 #: A few short embedded takes of several actions: a small, real training database.
@@ -308,8 +309,9 @@ def check_run_equals_steps(model, frames):
 
 
 def check_chunked_run_equals(synthesizer, frames, offline):
-    """``run_chunks`` in chunks of 37 frames gives ``offline`` chunk by chunk; a synthesizer
-    that offloads computes its offloaded terms in another thread, in order."""
+    """``run_chunks`` in chunks of 37 frames gives ``offline`` chunk by chunk (the terms in
+    blocks of 37, 74, 148 ... frames); a synthesizer that offloads computes its offloaded terms
+    in another thread, block by block in order."""
     threads, offload = [], synthesizer.offload
 
     def recorded(part):
@@ -321,10 +323,26 @@ def check_chunked_run_equals(synthesizer, frames, offline):
     del synthesizer.offload
     assert [start for start, _ in chunks] == list(range(0, len(frames), 37))
     np.testing.assert_array_equal(np.concatenate([poses for _, poses in chunks]), offline)
-    expected = [(False, len(poses)) for _, poses in chunks] if synthesizer.offloads else []
+    blocks = term_blocks(len(frames), 37)
+    assert len(blocks) >= 3  # blocks of three sizes
+    expected = [(False, stop - start) for start, stop in blocks] if synthesizer.offloads else []
     assert threads == expected
     with pytest.raises(ValueError, match="chunk must be at least 1"):
         next(synthesizer.run_chunks(frames, 0))
+
+
+@pytest.mark.parametrize("n, chunk", [(0, 5), (1, 256), (256, 256), (10_000, 256),
+                                      (10_000, 1000), (9_999, 37), (5_000, 3_000)])
+def test_term_blocks_tile_the_frames_in_whole_chunks_growing_to_the_largest_block(n, chunk):
+    blocks = term_blocks(n, chunk)
+    bounds = [0] + [stop for _, stop in blocks]
+    assert blocks == list(zip(bounds[:-1], bounds[1:])) and bounds[-1] == n
+    sizes = [stop - start for start, stop in blocks]
+    assert all(size > 0 for size in sizes) and all(size % chunk == 0 for size in sizes[:-1])
+    largest = max(chunk, TERMS_BLOCK // chunk * chunk)
+    assert sizes[:1] == ([min(chunk, n)] if n else [])
+    assert all(b == min(2 * a, largest) for a, b in zip(sizes[:-2], sizes[1:-1]))
+    assert max(sizes, default=0) <= largest
 
 
 def test_an_older_model_file_asks_to_retrain(model_files, tmp_path):

@@ -322,9 +322,11 @@ class GuidedSynthesizer(Synthesizer):
 
     def frame_terms(self, frames, offloaded=None):
         """The :class:`GuidedTerms` of the next sensor frames ``frames (n, C)`` g (advances the
-        feature streams, not the pools); ``offloaded``: their :meth:`offload`."""
-        poses = self.offload(frames) if offloaded is None else offloaded
+        feature streams, not the pools); ``offloaded``: a callable returning their
+        :meth:`offload`, called after the matcher's terms (the other thread meanwhile finishes
+        the network)."""
         terms = self.parts.frame_terms(frames)
+        poses = self.offload(frames) if offloaded is None else offloaded()
         self.parts.set_priors(terms, poses)
         return GuidedTerms(terms, poses)
 

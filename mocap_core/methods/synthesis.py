@@ -21,12 +21,14 @@ a learned per-frame term belongs here too), computed for a whole block of frames
 ``step(c)`` is the same two calls on a block of one frame, so ``run(frames)`` gives exactly,
 bit for bit, what ``step`` in a loop gives from the same state: every batched computation gives
 a row the same numbers alone or in a batch (:func:`~.base.rowwise_matmul`, the neighbour
-indexes' exact ranking). ``run`` takes its frames ``RUN_CHUNK`` at a time; a synthesizer whose
-terms hold a part that numpy computes in large operations (a network's products: numpy lets go
-of the interpreter there) names it ``offload(frames)``, and ``run`` computes the next chunk's in
-a second thread while this one works through the current chunk, the sequential part's many
-small numpy calls and all (measured on ``guided``: its network then costs the offline run
-almost nothing; the neighbour searches, many small calls themselves, would only contend).
+indexes' exact ranking). ``run`` advances its frames ``RUN_CHUNK`` at a time and computes
+their terms in blocks of chunks growing to ``TERMS_BLOCK`` frames (:func:`term_blocks`); a
+synthesizer whose terms hold a part that numpy computes in large operations (a network's
+products: numpy lets go of the interpreter there) names it ``offload(frames)``, and ``run``
+computes the next block's in a second thread while this one works through the current block,
+the sequential part's many small numpy calls and all (measured on ``guided``: its network then
+costs the offline run almost nothing; the neighbour searches, many small calls themselves,
+would only contend).
 """
 
 from collections import deque
@@ -43,9 +45,10 @@ from .base import frames_of, per_frame_factor
 
 #: Longest output history of the quadratic extrapolation, s.
 MAX_HISTORY_S = 2.0
-#: Frames whose terms :meth:`Synthesizer.run` computes at once, the next chunk's while the
-#: current one advances.
+#: Frames :meth:`Synthesizer.run` advances at a time (and the first block of terms).
 RUN_CHUNK = 256
+#: Most frames whose terms :meth:`Synthesizer.run_chunks` computes at once (:func:`term_blocks`).
+TERMS_BLOCK = 2048
 
 
 @lru_cache(maxsize=64)
@@ -74,6 +77,22 @@ def quadratic_prediction(history):
     if history.ndim != 2 or len(history) == 0:
         raise ValueError(f"expected a history (h, D) with h >= 1, got {history.shape}")
     return _extrapolation_weights(len(history)) @ history
+
+
+def term_blocks(n, chunk):
+    """``[(start, stop)]`` blocks of ``n`` frames whose terms ``run_chunks`` computes at once,
+    each a whole number of ``chunk`` frames (the last one may end short): the first one chunk
+    (nothing advances before the first block's offloaded terms are in), each next one twice the
+    one before, up to :data:`TERMS_BLOCK` frames (or one chunk, if larger). Measured on
+    ``parts``' 58k frames: its terms cost 30-50 % less per frame in blocks of 2,048 than of 256
+    (each inverted list is scored against all of the block's queries that probe it at once)."""
+    largest = max(1, TERMS_BLOCK // chunk) * chunk
+    blocks, start, size = [], 0, chunk
+    while start < n:
+        blocks.append((start, min(start + size, n)))
+        start += size
+        size = min(2 * size, largest)
+    return blocks
 
 
 def single_threaded_blas():
@@ -119,7 +138,7 @@ class Synthesizer:
         """
         frames = self.check_frames(frames)
         if 0 < len(frames) <= RUN_CHUNK:  # one chunk (a live tick's frames): straight through
-            return self._advance_all(self.frame_terms(frames), len(frames))
+            return self._advance_range(self.frame_terms(frames), 0, len(frames))
         out = np.empty((len(frames), self.model.n_outputs_))
         for start, poses in self.run_chunks(frames):
             out[start:start + len(poses)] = poses
@@ -127,33 +146,46 @@ class Synthesizer:
 
     def run_chunks(self, frames, chunk=RUN_CHUNK):
         """Yield ``(start, poses (m, 4K) float64)`` for each ``chunk`` frames of sensor frames
-        ``frames (n, C)`` from ``start`` on, what :meth:`run` gives; the next chunk's
-        :meth:`offload` is computed in a second thread meanwhile."""
-        frames = self.check_frames(frames)
-        if int(chunk) < 1:
+        ``frames (n, C)`` from ``start`` on, what :meth:`run` gives.
+
+        The terms are computed a block of chunks at a time (:func:`term_blocks`: the larger
+        the block, the fewer numpy calls per frame the neighbour searches make), and the next
+        block's :meth:`offload` in a second thread meanwhile."""
+        frames, chunk = self.check_frames(frames), int(chunk)
+        if chunk < 1:
             raise ValueError(f"chunk must be at least 1 frame, got {chunk}")
-        starts = range(0, len(frames), chunk)
-        if len(starts) <= 1 or not self.offloads:
-            for start in starts:
-                part = frames[start:start + chunk]
-                yield start, self._advance_all(self.frame_terms(part), len(part))
+        blocks = term_blocks(len(frames), chunk)
+        if len(blocks) <= 1 or not self.offloads:
+            for start, stop in blocks:
+                yield from self._advance_chunks(self.frame_terms(frames[start:stop]), start,
+                                                stop, chunk, nullcontext)
             return
         with ThreadPoolExecutor(1, thread_name_prefix="synthesis") as worker:
-            pending = worker.submit(self.offload, frames[:chunk])
-            for start in starts:
-                part = frames[start:start + chunk]
-                offloaded = pending.result()
-                if start + chunk < len(frames):
-                    pending = worker.submit(self.offload, frames[start + chunk:start + 2 * chunk])
-                with single_threaded_blas():  # not while the caller has the chunk
-                    poses = self._advance_all(self.frame_terms(part, offloaded), len(part))
-                yield start, poses
+            pending = worker.submit(self.offload, frames[slice(*blocks[0])])
+            for k, (start, stop) in enumerate(blocks):
+                current = pending
+                if k + 1 < len(blocks):  # queued behind the current block's, in order
+                    pending = worker.submit(self.offload, frames[slice(*blocks[k + 1])])
+                with single_threaded_blas():
+                    terms = self.frame_terms(frames[start:stop], current.result)
+                yield from self._advance_chunks(terms, start, stop, chunk, single_threaded_blas)
 
-    def _advance_all(self, terms, n):
-        """Poses ``(n, 4K) float64`` of the ``n`` frames of ``terms``, advanced in turn."""
-        out = np.empty((n, self.model.n_outputs_))
-        for i in range(n):
-            out[i] = self.advance(terms, i)
+    def _advance_chunks(self, terms, start, stop, chunk, limits):
+        """Yield ``(first, poses)`` for each ``chunk`` frames of a block ``start:stop`` whose
+        ``terms`` are computed, each chunk advanced inside ``limits()`` (a context manager;
+        not while the caller has the chunk)."""
+        for first in range(start, stop, chunk):
+            last = min(first + chunk, stop)
+            with limits():
+                poses = self._advance_range(terms, first - start, last - start)
+            yield first, poses
+
+    def _advance_range(self, terms, first, stop):
+        """Poses ``(stop - first, 4K) float64`` of frames ``first:stop`` of ``terms``, advanced
+        in turn."""
+        out = np.empty((stop - first, self.model.n_outputs_))
+        for i in range(first, stop):
+            out[i - first] = self.advance(terms, i)
         return out
 
     def check_frame(self, c):
@@ -183,7 +215,8 @@ class Synthesizer:
 
     def frame_terms(self, frames, offloaded=None):
         """The per-frame part of ``frames (n, C)``, indexable by frame (default: the per-frame
-        poses ``(n, 4K)``); ``offloaded``: their :meth:`offload`, when computed already."""
+        poses ``(n, 4K)``); ``offloaded``: a callable returning their :meth:`offload` (computed
+        or being computed in another thread), called once, when the terms need it."""
         return self._frame_poses(frames)
 
     def _frame_poses(self, frames):
