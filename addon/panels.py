@@ -72,7 +72,7 @@ def draw_problem(layout, context, text, icon='INFO'):
     box = layout.box()
     draw_lines(box, context, lines[0], icon)
     if len(lines) > 1:
-        box.operator("mocap.copy_text", text="Copy Setup Steps", icon='COPYDOWN').text = text
+        box.operator("lowcost_mocap.copy_text", text="Copy Setup Steps", icon='COPYDOWN').text = text
 
 
 def draw_path(layout, data, name):
@@ -109,7 +109,7 @@ class VIEW3D_PT_mocap_model(MocapPanel, bpy.types.Panel):
         model = context.scene.lowcost_mocap.model
         layout = self.layout
         draw_path(layout, model, "filepath")
-        layout.operator("mocap.load_model", icon='FILE_REFRESH')
+        layout.operator("lowcost_mocap.load_model", icon='FILE_REFRESH')
         if runtime.state.model_status:
             draw_lines(layout, context, runtime.state.model_status)
         box = layout.box()
@@ -121,16 +121,16 @@ class VIEW3D_PT_mocap_model(MocapPanel, bpy.types.Panel):
         for option in METHODS[model.method].options():
             draw_training_field(column, fields, option)
         box.prop(model, "seed")
-        box.operator("mocap.train_model", icon='PLAY')
+        box.operator("lowcost_mocap.train_model", icon='PLAY')
         box = layout.box()
         box.label(text="Default Model", icon='ARMATURE_DATA')
         draw_lines(box, context, f"{DEFAULT_METHOD} on the embedded CMU takes")
         draw_path(box, model, "default_output")
-        box.operator("mocap.train_default_model", icon='PLAY')
+        box.operator("lowcost_mocap.train_default_model", icon='PLAY')
         if runtime.state.training is not None:
             done = runtime.state.training_progress
             layout.progress(factor=done, text=f"Training {done:.0%}")
-            layout.operator("mocap.train_cancel", icon='CANCEL')
+            layout.operator("lowcost_mocap.train_cancel", icon='CANCEL')
 
 
 def draw_training_field(layout, fields, option):
@@ -182,10 +182,10 @@ def draw_calibration(layout, context, source):
         draw_path(box, source, "calibration_file")
     calibrated = [row for row in source.sensors if row_mount(source, row) is not None]
     buttons = box.row(align=True)
-    buttons.operator("mocap.calibrate", text="Recalibrate" if calibrated else "Calibrate",
+    buttons.operator("lowcost_mocap.calibrate", text="Recalibrate" if calibrated else "Calibrate",
                      icon='PLAY')
     if calibrated:
-        buttons.operator("mocap.calibration_forget", icon='X')
+        buttons.operator("lowcost_mocap.calibration_forget", icon='X')
     if run is not None and run.key == source_key(source):
         draw_report(box, context, run)
     elif calibrated:
@@ -212,7 +212,7 @@ def draw_run(box, context, run):
     if run.state == "running":
         box.progress(factor=run.progress,
                      text=f"{run.elapsed_s:.0f} of {run.duration_s:.0f} s")
-    box.operator("mocap.calibrate_cancel", icon='CANCEL')
+    box.operator("lowcost_mocap.calibrate_cancel", icon='CANCEL')
 
 
 def draw_report(box, context, run):
@@ -271,9 +271,9 @@ def draw_wii(layout, context, source):
     the live warnings."""
     live_source = live_wii_source()
     column = layout.column(align=True)
-    column.operator("mocap.devices_scan", icon='VIEWZOOM',
+    column.operator("lowcost_mocap.devices_scan", icon='VIEWZOOM',
                     text="Scanning..." if runtime.state.scanning else "Scan")
-    column.operator("mocap.devices_default_assignment", icon='LOOP_BACK')
+    column.operator("lowcost_mocap.devices_default_assignment", icon='LOOP_BACK')
     remotes = runtime.state.remotes
     draw_remotes(layout, remotes)
     if runtime.state.scan_message and live_source is None:
@@ -281,8 +281,8 @@ def draw_wii(layout, context, source):
                      icon='ERROR' if not remotes else 'INFO')
     row = layout.row(align=True)
     row.label(text="Assignment")
-    row.operator("mocap.assignment_load", text="Load", icon='FILEBROWSER')
-    row.operator("mocap.assignment_save", text="Save", icon='FILE_TICK')
+    row.operator("lowcost_mocap.assignment_load", text="Load", icon='FILEBROWSER')
+    row.operator("lowcost_mocap.assignment_save", text="Save", icon='FILE_TICK')
     if not len(source.sensors):
         layout.label(text="Load a model to assign its sensors", icon='INFO')
     players = runtime.state.scanned_players()
@@ -347,11 +347,11 @@ class VIEW3D_PT_mocap_rig(MocapPanel, bpy.types.Panel):
         layout = self.layout
         layout.prop(rig, "armature")
         column = layout.column(align=True)
-        column.operator("mocap.create_armature", icon='ARMATURE_DATA')
-        column.operator("mocap.bone_map_auto", icon='AUTO')
+        column.operator("lowcost_mocap.create_armature", icon='ARMATURE_DATA')
+        column.operator("lowcost_mocap.bone_map_auto", icon='AUTO')
         row = layout.row(align=True)
-        row.operator("mocap.bone_map_load", text="Load Map", icon='FILEBROWSER')
-        row.operator("mocap.bone_map_save", text="Save Map", icon='FILE_TICK')
+        row.operator("lowcost_mocap.bone_map_load", text="Load Map", icon='FILEBROWSER')
+        row.operator("lowcost_mocap.bone_map_save", text="Save Map", icon='FILE_TICK')
         obj = rig.armature
         column = layout.column(align=True)
         for item in rig.bone_map:
@@ -371,7 +371,7 @@ class VIEW3D_PT_mocap_live(MocapPanel, bpy.types.Panel):
         layout = self.layout
         session = runtime.state.live
         if session is None:
-            layout.operator("mocap.live", icon='PLAY')
+            layout.operator("lowcost_mocap.live", icon='PLAY')
             ended = runtime.state.ended
             if ended is not None:
                 box = layout.box()
@@ -381,7 +381,7 @@ class VIEW3D_PT_mocap_live(MocapPanel, bpy.types.Panel):
                 draw_stats(box, ended.stats)
                 draw_mounting(box, context, ended.mounting)
         else:
-            layout.operator("mocap.live_stop", icon='PAUSE')
+            layout.operator("lowcost_mocap.live_stop", icon='PAUSE')
             box = layout.box()
             if not getattr(session.source, "ready", True):
                 box.label(text="Preparing the source...", icon='TIME')
@@ -391,9 +391,9 @@ class VIEW3D_PT_mocap_live(MocapPanel, bpy.types.Panel):
         recorder = None if session is None else session.recorder
         if recorder is None:
             layout.prop(live, "take_name")
-            layout.operator("mocap.record_start", icon='REC')
+            layout.operator("lowcost_mocap.record_start", icon='REC')
         else:
-            layout.operator("mocap.record_stop", icon='CANCEL')
+            layout.operator("lowcost_mocap.record_stop", icon='CANCEL')
             column = layout.box().column(align=True)
             column.label(text=f"Recording: {recorder.action_name}", icon='REC')
             column.label(text=f"{recorder.duration_s:.1f} s, {recorder.n_frames} frames",
@@ -430,7 +430,7 @@ class VIEW3D_PT_mocap_bake(MocapPanel, bpy.types.Panel):
             draw_lines(layout, context, f"Mounts: {own.name}, the take's own" if own.is_file()
                        else "Mounts: none beside the take (used as strapped)")
         layout.prop(bake, "action_name")
-        layout.operator("mocap.bake", icon='ACTION')
+        layout.operator("lowcost_mocap.bake", icon='ACTION')
 
 
 CLASSES = (VIEW3D_PT_mocap_model, VIEW3D_PT_mocap_source, VIEW3D_PT_mocap_rig,

@@ -109,7 +109,7 @@ def override(region_type='WINDOW'):
 def mocap(name, *args, **kwargs):
     """Run the add-on operator ``mocap.<name>`` in the 3D Viewport."""
     with override():
-        return getattr(bpy.ops.mocap, name)(*args, **kwargs)
+        return getattr(bpy.ops.lowcost_mocap, name)(*args, **kwargs)
 
 
 def settings():
@@ -381,7 +381,7 @@ def steps(checks, args):
 
     # The model's own skeleton, selected and active (an undo step after it, as a click makes)
     with override():
-        result = bpy.ops.mocap.create_armature('INVOKE_DEFAULT')
+        result = bpy.ops.lowcost_mocap.create_armature('INVOKE_DEFAULT')
         bpy.ops.ed.undo_push(message="Add Model Armature")
     obj = bpy.context.view_layer.objects.active
     checks.check("Add Model Armature selects and activates it",
@@ -450,7 +450,7 @@ def steps(checks, args):
 
     # Live from the demo's sensor file: record, rename the take, the replay ends
     with override():
-        bpy.ops.mocap.create_armature('INVOKE_DEFAULT')
+        bpy.ops.lowcost_mocap.create_armature('INVOKE_DEFAULT')
     source = settings().source  # undo replaced the scene's data: never keep it across one
     source.kind = 'FILE'
     source.sensor_file = str(args.repo / "out" / "demo_sensors.csv")

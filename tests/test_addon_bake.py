@@ -32,11 +32,11 @@ def test_bake_operator_keys_the_synthesized_take_on_the_mapped_bones(registered)
     obj = cmu_rig("Hero")
     registered.model.filepath = str(model_path)
     registered.rig.armature = obj
-    assert bpy.ops.mocap.load_model() == {'FINISHED'}
+    assert bpy.ops.lowcost_mocap.load_model() == {'FINISHED'}
     registered.rig.bone_map["LeftLeg"].bone = ""  # the user unmapped one joint
     registered.bake.sensor_file = str(csv_path)
     registered.bake.action_name = "Baked"
-    assert bpy.ops.mocap.bake() == {'FINISHED'}
+    assert bpy.ops.lowcost_mocap.bake() == {'FINISHED'}
     action = bpy.data.actions["Baked"]
     package = load_model(model_path)
     bone_map = rig.BoneMap({i.name: i.bone for i in registered.rig.bone_map})
@@ -55,15 +55,15 @@ def test_bake_operator_keys_the_synthesized_take_on_the_mapped_bones(registered)
 def test_bake_operator_names_a_missing_sensor_file(registered):
     registered.model.filepath = str(small_model_files()[0])
     registered.rig.armature = cmu_rig("Hero")
-    bpy.ops.mocap.load_model()
+    bpy.ops.lowcost_mocap.load_model()
     registered.bake.sensor_file = str(temp_dir() / "missing.csv")
     with pytest.raises(RuntimeError, match="sensor file not found: .*missing.csv"):
-        bpy.ops.mocap.bake()
+        bpy.ops.lowcost_mocap.bake()
 
 
 def test_create_armature_operator_maps_every_joint(registered):
     registered.model.filepath = str(small_model_files()[0])
-    assert bpy.ops.mocap.create_armature() == {'FINISHED'}
+    assert bpy.ops.lowcost_mocap.create_armature() == {'FINISHED'}
     obj = registered.rig.armature
     package = load_model(small_model_files()[0])
     assert [b.name for b in obj.data.bones] == package.skeleton.names
@@ -77,16 +77,16 @@ def test_training_runs_in_the_background_and_the_modal_operator_loads_the_result
     registered.model.method = 'knn'
     registered.model.train_params.knn.n_neighbors = 3
     job = model_operators.start_training(bpy.context, str(output))
-    assert runtime.state.training is job and not model_operators.MOCAP_OT_train_model.poll(
+    assert runtime.state.training is job and not model_operators.LOWCOST_MOCAP_OT_train_model.poll(
         bpy.context)
     job.join(120)
     operator = SimpleNamespace(_timer=None, _job=job, report=lambda *args: None)
     context = SimpleNamespace(scene=bpy.context.scene, window_manager=SimpleNamespace(
         windows=[], event_timer_remove=lambda timer: None))
     event = SimpleNamespace(type='TIMER')
-    assert model_operators.MOCAP_OT_train_model.modal(operator, context, event) == {'FINISHED'}
+    assert model_operators.LOWCOST_MOCAP_OT_train_model.modal(operator, context, event) == {'FINISHED'}
     assert job.error is None and runtime.state.training is None
-    assert registered.model.filepath == str(output) and model_operators.MOCAP_OT_train_model.poll(
+    assert registered.model.filepath == str(output) and model_operators.LOWCOST_MOCAP_OT_train_model.poll(
         bpy.context)
     package = load_model(output)
     assert package.method == "knn" and package.model.n_neighbors == 3
@@ -107,38 +107,38 @@ def test_a_failed_training_is_reported_not_raised(registered):
 def test_bone_map_preset_save_and_load_operators(registered):
     registered.model.filepath = str(small_model_files()[0])
     registered.rig.armature = cmu_rig("Hero")
-    bpy.ops.mocap.load_model()
+    bpy.ops.lowcost_mocap.load_model()
     registered.rig.bone_map["Neck1"].bone = ""
     registered.rig.bone_map["Head"].bone = "mixamorig:Neck1"
     path = temp_dir() / "preset.json"
-    assert bpy.ops.mocap.bone_map_save(filepath=str(path)) == {'FINISHED'}
+    assert bpy.ops.lowcost_mocap.bone_map_save(filepath=str(path)) == {'FINISHED'}
     assert rig.BoneMap.load(path).mapping["Head"] == "mixamorig:Neck1"
     registered.rig.bone_map["Head"].bone = ""
-    assert bpy.ops.mocap.bone_map_load(filepath=str(path)) == {'FINISHED'}
+    assert bpy.ops.lowcost_mocap.bone_map_load(filepath=str(path)) == {'FINISHED'}
     assert registered.rig.bone_map["Head"].bone == "mixamorig:Neck1"
     path.write_text("{}")
     with pytest.raises(RuntimeError, match="preset.json: not a bone map"):
-        bpy.ops.mocap.bone_map_load(filepath=str(path))
+        bpy.ops.lowcost_mocap.bone_map_load(filepath=str(path))
 
 
 def test_two_joints_on_one_bone_is_a_clear_error_never_a_silent_map(registered):
     registered.model.filepath = str(small_model_files()[0])
     registered.rig.armature = cmu_rig("Hero")
-    bpy.ops.mocap.load_model()
+    bpy.ops.lowcost_mocap.load_model()
     path = temp_dir() / "shared-bone.json"
     path.write_text('{"format": "mocap-bone-map", "version": 1, "bones": '
                     '{"Head": "mixamorig:Neck1", "Neck1": "mixamorig:Neck1"}}')
     before = {item.name: item.bone for item in registered.rig.bone_map}
     with pytest.raises(RuntimeError) as raised:
-        bpy.ops.mocap.bone_map_load(filepath=str(path))
+        bpy.ops.lowcost_mocap.bone_map_load(filepath=str(path))
     message = str(raised.value).strip().splitlines()[-1]
     assert "shared-bone.json: bone 'mixamorig:Neck1' is driven by more than one joint" in message
     assert "Head" in message and "Neck1" in message
     assert {item.name: item.bone for item in registered.rig.bone_map} == before  # untouched
     registered.rig.bone_map["Head"].bone = "mixamorig:Neck1"  # the same made in the panel
     registered.source.sensor_file = registered.bake.sensor_file = str(small_model_files()[1])
-    attempts = (bpy.ops.mocap.bake, bpy.ops.mocap.live,
-                lambda: bpy.ops.mocap.bone_map_save(filepath=str(temp_dir() / "never.json")))
+    attempts = (bpy.ops.lowcost_mocap.bake, bpy.ops.lowcost_mocap.live,
+                lambda: bpy.ops.lowcost_mocap.bone_map_save(filepath=str(temp_dir() / "never.json")))
     for attempt in attempts:
         with pytest.raises(RuntimeError, match="the Rig panel's bone map: bone 'mixamorig:Neck1'"):
             attempt()

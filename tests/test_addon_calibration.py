@@ -42,7 +42,7 @@ def scene():
     settings = bpy.context.scene.lowcost_mocap
     settings.model.filepath = str(small_model_files()[0])
     settings.rig.armature = cmu_rig()
-    assert bpy.ops.mocap.load_model() == {'FINISHED'}
+    assert bpy.ops.lowcost_mocap.load_model() == {'FINISHED'}
     yield SimpleNamespace(settings=settings, source=settings.source,
                           package=load_model(small_model_files()[0]))
     addon.unregister()
@@ -142,7 +142,7 @@ def test_a_simulated_source_strapped_90_deg_off_is_calibrated_and_live_uses_the_
     for fit in run.result.fits:
         status = after.labels[after.labels.index(fit.name) + 1]
         assert status.startswith("ok, ") and status.endswith("°"), status
-    assert "Recalibrate" in after.operator_texts and "mocap.calibration_forget" in after.operators
+    assert "Recalibrate" in after.operator_texts and "lowcost_mocap.calibration_forget" in after.operators
 
     session = live_operators.build_session(bpy.context)  # Live from the turned strapping
     assert session.mounting.mounts == mounts and session.mounting.origin == "the calibration"
@@ -157,7 +157,7 @@ def test_a_simulated_source_strapped_90_deg_off_is_calibrated_and_live_uses_the_
     assert live_operators.build_session(bpy.context).mounting.mounts is None
     assert "Calibrate" in draw_source_panel().operator_texts
     source.strapping = 'TURNED_90'
-    assert bpy.ops.mocap.calibration_forget() == {'FINISHED'}
+    assert bpy.ops.lowcost_mocap.calibration_forget() == {'FINISHED'}
     assert common.panel_mounts(source, package.layout) is None
 
 
@@ -166,7 +166,7 @@ def test_a_recorded_routine_is_calibrated_at_once_and_a_files_own_mounts_win(sce
     turned = cal.turned_about_limbs(package.layout, 180.0)
     source.kind = 'FILE'
     source.calibration_file = str(routine_csv(package, turned, "cal-180.csv"))
-    assert bpy.ops.mocap.calibrate() == {'FINISHED'}  # no countdown: solved at once
+    assert bpy.ops.lowcost_mocap.calibrate() == {'FINISHED'}  # no countdown: solved at once
     run = runtime.state.calibration
     assert run.finished and not run.guided
     assert {row.mount_key for row in source.sensors} == {"file"}
@@ -194,13 +194,13 @@ def test_a_recording_without_still_poses_fails_with_one_line(scene):
     source.kind = 'FILE'
     source.calibration_file = str(path)  # 15 s of real motion, never still for a second
     with pytest.raises(RuntimeError, match=r"calibration: .*restless.csv: .*never held still"):
-        bpy.ops.mocap.calibrate()
+        bpy.ops.lowcost_mocap.calibrate()
     assert all(not row.mount_key for row in source.sensors)
     labels = draw_source_panel().labels
     assert any(label.startswith("Failed:") for label in labels)
     source.calibration_file = str(temp_dir() / "missing.csv")
     with pytest.raises(RuntimeError, match="calibration recording not found"):
-        bpy.ops.mocap.calibrate()
+        bpy.ops.lowcost_mocap.calibrate()
 
 
 def modal_stand_in(run):
@@ -210,33 +210,33 @@ def modal_stand_in(run):
     operator.report = lambda kind, text: operator.reports.append((kind, text))
     for name in ("_end", "_finish", "cancel"):
         setattr(operator, name,
-                types.MethodType(getattr(calibration_operators.MOCAP_OT_calibrate, name), operator))
+                types.MethodType(getattr(calibration_operators.LOWCOST_MOCAP_OT_calibrate, name), operator))
     return operator
 
 
 def test_the_calibrate_operator_runs_modal_and_escape_or_cancel_stop_it(scene):
     scene.source.kind = 'SIMULATED'
     scene.source.bvh_file = str(small_model_files()[2])
-    modal = calibration_operators.MOCAP_OT_calibrate.modal
+    modal = calibration_operators.LOWCOST_MOCAP_OT_calibrate.modal
     for stop in ("ESC", "button", "file load"):
-        assert bpy.ops.mocap.calibrate() == {'RUNNING_MODAL'}
+        assert bpy.ops.lowcost_mocap.calibrate() == {'RUNNING_MODAL'}
         run = runtime.state.calibration
         operator = modal_stand_in(run)
-        assert not bpy.ops.mocap.calibrate.poll() and not bpy.ops.mocap.live.poll()
+        assert not bpy.ops.lowcost_mocap.calibrate.poll() and not bpy.ops.lowcost_mocap.live.poll()
         assert modal(operator, bpy.context, SimpleNamespace(type='TIMER')) == {'PASS_THROUGH'}
         assert modal(operator, bpy.context, SimpleNamespace(type='MOUSEMOVE')) == {'PASS_THROUGH'}
-        assert "mocap.calibrate_cancel" in draw_source_panel().operators
+        assert "lowcost_mocap.calibrate_cancel" in draw_source_panel().operators
         if stop == "ESC":
             assert modal(operator, bpy.context, SimpleNamespace(type='ESC')) == {'CANCELLED'}
         elif stop == "button":
-            assert bpy.ops.mocap.calibrate_cancel() == {'FINISHED'}
+            assert bpy.ops.lowcost_mocap.calibrate_cancel() == {'FINISHED'}
             assert modal(operator, bpy.context, SimpleNamespace(type='TIMER')) == {'CANCELLED'}
         else:
             bpy.ops.wm.read_homefile(use_empty=True)  # load_pre ends it
             assert modal(operator, bpy.context, SimpleNamespace(type='TIMER')) == {'CANCELLED'}
         assert runtime.state.calibration is None and run.state == "cancelled"
         assert run.source._stopped  # its source (the simulation's thread) was stopped
-        assert bpy.ops.mocap.calibrate.poll()
+        assert bpy.ops.lowcost_mocap.calibrate.poll()
 
 
 def test_the_modal_solves_a_recorded_run_and_reports(scene):
@@ -247,7 +247,7 @@ def test_the_modal_solves_a_recorded_run_and_reports(scene):
     source.kind = 'FILE'
     runtime.state.calibration = run
     operator = modal_stand_in(run)
-    modal = calibration_operators.MOCAP_OT_calibrate.modal
+    modal = calibration_operators.LOWCOST_MOCAP_OT_calibrate.modal
     assert modal(operator, bpy.context, SimpleNamespace(type='TIMER')) == {'FINISHED'}
     assert operator.reports[0][0] == {'INFO'} and "calibrated 8 of 8" in operator.reports[0][1]
     assert same_mounts(common.panel_mounts(source, package.layout), run.result.mounts)
@@ -278,10 +278,10 @@ def test_wii_mounts_are_kept_per_remote_serial_through_the_assignment(scene):
     assert same_mounts(common.panel_mounts(source, package.layout), run.result.mounts)
 
     saved = temp_dir() / "calibrated-assignment.json"
-    assert bpy.ops.mocap.assignment_save(filepath=str(saved)) == {'FINISHED'}
-    assert bpy.ops.mocap.devices_default_assignment() == {'FINISHED'}  # starts over: none
+    assert bpy.ops.lowcost_mocap.assignment_save(filepath=str(saved)) == {'FINISHED'}
+    assert bpy.ops.lowcost_mocap.devices_default_assignment() == {'FINISHED'}  # starts over: none
     assert common.panel_mounts(source, package.layout) is None
-    assert bpy.ops.mocap.assignment_load(filepath=str(saved)) == {'FINISHED'}
+    assert bpy.ops.lowcost_mocap.assignment_load(filepath=str(saved)) == {'FINISHED'}
     assert same_mounts(common.panel_mounts(source, package.layout), run.result.mounts)
 
     rows[0].remote = 3  # the remote scanned as another player keeps its calibration ...
@@ -299,7 +299,7 @@ def test_wii_mounts_are_kept_per_remote_serial_through_the_assignment(scene):
     broken.write_text(saved.read_text().replace('"bone": "LeftForeArm"', '"bone": "Head"'))
     with pytest.raises(RuntimeError, match=r"other-model-assignment.json: sensor "
                                            r"'left_forearm' was calibrated on bone 'Head'"):
-        bpy.ops.mocap.assignment_load(filepath=str(broken))
+        bpy.ops.lowcost_mocap.assignment_load(filepath=str(broken))
 
 
 def test_a_recorded_take_keeps_raw_readings_and_its_mounts_and_bake_picks_them_up(scene):
@@ -307,7 +307,7 @@ def test_a_recorded_take_keeps_raw_readings_and_its_mounts_and_bake_picks_them_u
     turned = cal.turned_about_limbs(package.layout, 90.0)
     source.kind = 'FILE'
     source.calibration_file = str(routine_csv(package, turned, "cal-rec.csv"))
-    assert bpy.ops.mocap.calibrate() == {'FINISHED'}
+    assert bpy.ops.lowcost_mocap.calibrate() == {'FINISHED'}
     mounts = runtime.state.calibration.result.mounts
     take, frames = take_csv(package, turned, "rec-source.csv")
     source.sensor_file = str(take)
@@ -335,7 +335,7 @@ def test_a_recorded_take_keeps_raw_readings_and_its_mounts_and_bake_picks_them_u
     labels = PanelRecorder()
     panels.VIEW3D_PT_mocap_bake.draw(SimpleNamespace(layout=labels), bpy.context)
     assert "Mounts: Turned-take.mounts.json, the take's own" in labels.labels
-    assert bpy.ops.mocap.bake() == {'FINISHED'}
+    assert bpy.ops.lowcost_mocap.bake() == {'FINISHED'}
     baked = bpy.data.actions["Baked"]
     for bone in session.retargeter.bone_names:
         _, recorded = keying.read_rotation_keys(action, bone)
@@ -352,17 +352,17 @@ def test_a_recorded_take_keeps_raw_readings_and_its_mounts_and_bake_picks_them_u
     settings.bake.mounts_file = str(chosen)
     assert take_mounts(csv_path, package.layout, chosen)[0].names == ["left_shin"]
     settings.bake.action_name = "Chosen"
-    assert bpy.ops.mocap.bake() == {'FINISHED'}
+    assert bpy.ops.lowcost_mocap.bake() == {'FINISHED'}
     settings.bake.mounts_file = str(temp_dir() / "no-such-mounts.json")
     with pytest.raises(RuntimeError, match="mounts file not found"):
-        bpy.ops.mocap.bake()
+        bpy.ops.lowcost_mocap.bake()
 
 
 def test_calibration_runtime_state_is_never_saved_in_the_blend(scene):
     source, package = scene.source, scene.package
     source.kind = 'FILE'
     source.calibration_file = str(routine_csv(package, package.layout, "cal-trained.csv"))
-    assert bpy.ops.mocap.calibrate() == {'FINISHED'}
+    assert bpy.ops.lowcost_mocap.calibrate() == {'FINISHED'}
     assert runtime.state.calibration is not None
     blend = temp_dir() / "calibrated.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(blend))

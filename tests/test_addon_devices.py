@@ -56,7 +56,7 @@ def scene(monkeypatch):
     settings = bpy.context.scene.lowcost_mocap
     settings.model.filepath = str(small_model_files()[0])
     settings.source.kind = 'WII'
-    assert bpy.ops.mocap.load_model() == {'FINISHED'}
+    assert bpy.ops.lowcost_mocap.load_model() == {'FINISHED'}
 
     def use(module):
         monkeypatch.setattr(hid_transport, "load_backend", lambda: module)
@@ -75,8 +75,8 @@ def run_scan(context):
     reports = []
     operator = SimpleNamespace(_scan=scan, report=lambda kind, text: reports.append((kind, text)))
     operator._timer = context.window_manager.event_timer_add(0.1, window=context.window)
-    operator._end = lambda ctx: devices.MOCAP_OT_devices_scan._end(operator, ctx)
-    modal = devices.MOCAP_OT_devices_scan.modal
+    operator._end = lambda ctx: devices.LOWCOST_MOCAP_OT_devices_scan._end(operator, ctx)
+    modal = devices.LOWCOST_MOCAP_OT_devices_scan.modal
     deadline = time.monotonic() + 10.0
     while modal(operator, context, SimpleNamespace(type='TIMER')) != {'FINISHED'}:
         assert time.monotonic() < deadline
@@ -88,7 +88,7 @@ def run_scan(context):
 
 def test_scan_without_remotes_shows_the_setup_hints(scene):
     scene.use(FakeHidModule([], others=[RECEIVER]))
-    assert bpy.ops.mocap.devices_scan() == {'FINISHED'}
+    assert bpy.ops.lowcost_mocap.devices_scan() == {'FINISHED'}
     message = runtime.state.scan_message
     assert message == hid_transport.no_remotes_message([RECEIVER])
     assert "046D:C52B Receiver" in message and "blacklist hid_wiimote" in message
@@ -99,15 +99,15 @@ def test_scan_without_remotes_shows_the_setup_hints(scene):
 
     drawn = draw_source_panel()
     assert "Wii Remotes found: 0" in drawn.labels
-    assert {"mocap.devices_scan", "mocap.assignment_save", "mocap.assignment_load"} <= \
+    assert {"lowcost_mocap.devices_scan", "lowcost_mocap.assignment_save", "lowcost_mocap.assignment_load"} <= \
         set(drawn.operators)
     start = next(i for i, line in enumerate(drawn.labels) if line.startswith("No Wii Remotes"))
     status = drawn.labels[start:start + 2]  # a short status, not the 40 lines of the hints
     assert " ".join(" ".join(status).split()) == message.splitlines()[0]
     assert not any("udevadm" in line or "blacklist" in line for line in drawn.labels)
-    copy = drawn.operator_properties[drawn.operators.index("mocap.copy_text")]
+    copy = drawn.operator_properties[drawn.operators.index("lowcost_mocap.copy_text")]
     assert copy.text == message  # the button copies every setup step and command
-    assert bpy.ops.mocap.copy_text(text=message) == {'FINISHED'}
+    assert bpy.ops.lowcost_mocap.copy_text(text=message) == {'FINISHED'}
 
 
 def test_wrapped_lines_keep_indentation_and_every_word():
@@ -166,7 +166,7 @@ def test_assignment_round_trip_through_the_operators_follows_the_serials(scene):
     rows[5].remote, rows[7].remote = 4, 3  # the thighs' Nunchuks swapped
     saved = [(row.name, row.remote, row.serial, row.accelerometer) for row in rows]
     path = temp_dir() / "assignment.json"
-    assert bpy.ops.mocap.assignment_save(filepath=str(path)) == {'FINISHED'}
+    assert bpy.ops.lowcost_mocap.assignment_save(filepath=str(path)) == {'FINISHED'}
     document = json.loads(path.read_text())
     assert document["format"] == "mocap-sensor-assignment"
     assert [e["remote"] for e in document["sensors"]] == [SERIALS[0]] * 2 + [SERIALS[1]] * 2 \
@@ -174,9 +174,9 @@ def test_assignment_round_trip_through_the_operators_follows_the_serials(scene):
     assert document["sensors"][0] == {"sensor": rows[0].name, "remote": SERIALS[0],
                                       "accelerometer": "nunchuk"}
 
-    assert bpy.ops.mocap.devices_default_assignment() == {'FINISHED'}
+    assert bpy.ops.lowcost_mocap.devices_default_assignment() == {'FINISHED'}
     assert rows[0].accelerometer == 'wiimote' and rows[7].remote == 4
-    assert bpy.ops.mocap.assignment_load(filepath=str(path)) == {'FINISHED'}
+    assert bpy.ops.lowcost_mocap.assignment_load(filepath=str(path)) == {'FINISHED'}
     assert [(row.name, row.remote, row.serial, row.accelerometer) for row in rows] == saved
     assert scene.source.assignment_path == str(path)
 
@@ -185,7 +185,7 @@ def test_assignment_round_trip_through_the_operators_follows_the_serials(scene):
     assert [r.serial for r in runtime.state.remotes] == [SERIALS[1], SERIALS[0]]
     assert [row.remote for row in rows][:4] == [2, 2, 1, 1]  # the rows followed their serials
     assert [row.serial for row in rows][:4] == [SERIALS[0]] * 2 + [SERIALS[1]] * 2
-    assert bpy.ops.mocap.assignment_load(filepath=str(path)) == {'FINISHED'}
+    assert bpy.ops.lowcost_mocap.assignment_load(filepath=str(path)) == {'FINISHED'}
     assert [row.remote for row in rows][:4] == [2, 2, 1, 1]
 
 
@@ -194,24 +194,24 @@ def test_assignment_load_and_save_report_bad_input(scene):
     bad.write_text(json.dumps({"format": "mocap-sensor-assignment", "version": 1, "sensors": [
         {"sensor": scene.source.sensors[0].name, "remote": 7, "accelerometer": "wiimote"}]}))
     with pytest.raises(RuntimeError, match=r"bad-assignment.json: sensors\[0\].remote"):
-        bpy.ops.mocap.assignment_load(filepath=str(bad))
+        bpy.ops.lowcost_mocap.assignment_load(filepath=str(bad))
     unknown = temp_dir() / "unknown-sensor.json"
     unknown.write_text(json.dumps({"format": "mocap-sensor-assignment", "version": 1,
                                    "sensors": [{"sensor": "tail", "remote": 1,
                                                 "accelerometer": "wiimote"}]}))
     with pytest.raises(RuntimeError, match="unknown-sensor.json.*'tail' is not in the layout"):
-        bpy.ops.mocap.assignment_load(filepath=str(unknown))
+        bpy.ops.lowcost_mocap.assignment_load(filepath=str(unknown))
     scene.source.sensors[1].remote = 1
     scene.source.sensors[1].accelerometer = 'wiimote'  # the same accelerometer twice
     with pytest.raises(RuntimeError, match="assigned twice"):
-        bpy.ops.mocap.assignment_save(filepath=str(temp_dir() / "never-written.json"))
+        bpy.ops.lowcost_mocap.assignment_save(filepath=str(temp_dir() / "never-written.json"))
     assert not (temp_dir() / "never-written.json").exists()
 
 
 def test_live_rows_show_connection_rate_battery_and_the_warnings(scene):
     scene.use(FakeHidModule(fleet(nunchuk=False, battery=0x10)))
     scene.settings.rig.armature = cmu_rig()
-    assert bpy.ops.mocap.load_model() == {'FINISHED'}  # fills the bone map
+    assert bpy.ops.lowcost_mocap.load_model() == {'FINISHED'}  # fills the bone map
     session = runtime.state.live = live_operators.build_session(bpy.context)
     try:
         session.start()

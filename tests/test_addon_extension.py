@@ -26,8 +26,8 @@ INSTALL_SCRIPT = textwrap.dedent('''
     import addon_utils
 
     MODULE = "bl_ext.user_default.lowcost_mocap"
-    NAMES = ["MOCAP_OT_live", "MOCAP_OT_bake", "MOCAP_OT_load_model", "MOCAP_OT_train_model",
-             "MOCAP_OT_bone_map_auto", "MOCAP_OT_record_start", "MOCAP_OT_devices_scan",
+    NAMES = ["LOWCOST_MOCAP_OT_live", "LOWCOST_MOCAP_OT_bake", "LOWCOST_MOCAP_OT_load_model", "LOWCOST_MOCAP_OT_train_model",
+             "LOWCOST_MOCAP_OT_bone_map_auto", "LOWCOST_MOCAP_OT_record_start", "LOWCOST_MOCAP_OT_devices_scan",
              "VIEW3D_PT_mocap_model", "VIEW3D_PT_mocap_source", "VIEW3D_PT_mocap_rig",
              "VIEW3D_PT_mocap_live", "VIEW3D_PT_mocap_bake"]
     report = {}
@@ -38,7 +38,7 @@ INSTALL_SCRIPT = textwrap.dedent('''
     report["found"] = [n for n in NAMES if hasattr(bpy.types, n)]
     panel = getattr(bpy.types, "VIEW3D_PT_mocap_rig", None)
     report["category"] = getattr(panel, "bl_category", None)
-    report["module"] = getattr(getattr(bpy.types, "MOCAP_OT_bake", None), "__module__", "")
+    report["module"] = getattr(getattr(bpy.types, "LOWCOST_MOCAP_OT_bake", None), "__module__", "")
     report["scene_settings"] = hasattr(bpy.types.Scene, "lowcost_mocap")
     addon_utils.disable(MODULE, default_set=True)
     report["left_after_disable"] = [n for n in NAMES if hasattr(bpy.types, n)]

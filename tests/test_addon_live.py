@@ -202,7 +202,7 @@ def register_with_settings(setup):
     settings.source.sensor_file = str(setup.csv_path)
     settings.rig.armature = setup.obj
     settings.live.take_dir = str(temp_dir() / "takes")
-    assert bpy.ops.mocap.load_model() == {'FINISHED'}
+    assert bpy.ops.lowcost_mocap.load_model() == {'FINISHED'}
     assert len(settings.rig.bone_map) == len(setup.package.joint_names)
     return settings
 
@@ -223,11 +223,11 @@ def modal_stand_in(session):
 
 def start_live():
     """Start Live through its operator; returns the session and the modal's stand-in."""
-    assert bpy.ops.mocap.live() == {'RUNNING_MODAL'}
+    assert bpy.ops.lowcost_mocap.live() == {'RUNNING_MODAL'}
     return runtime.state.live, modal_stand_in(runtime.state.live)
 
 
-MODAL = live_operators.MOCAP_OT_live.modal
+MODAL = live_operators.LOWCOST_MOCAP_OT_live.modal
 TIMER = SimpleNamespace(type='TIMER')
 
 
@@ -246,12 +246,12 @@ def test_modal_operator_ticks_on_timer_events_and_stops_on_escape(setup, live_ad
     assert runtime.state.live is None and session.timer is None
     assert "Esc" in runtime.state.ended.message and not runtime.state.ended.error
     assert setup.obj.pose.bones["mixamorig:LeftArm"].rotation_mode == 'QUATERNION'
-    assert bpy.ops.mocap.live.poll()  # and it can start again
+    assert bpy.ops.lowcost_mocap.live.poll()  # and it can start again
 
 
 def test_stop_ends_the_session_even_when_no_modal_event_comes(setup, live_addon):
     session, operator = start_live()
-    assert bpy.ops.mocap.live_stop() == {'FINISHED'}
+    assert bpy.ops.lowcost_mocap.live_stop() == {'FINISHED'}
     assert runtime.state.live is None and session.timer is None
     assert session.source.latest_frame() is None  # stopped
     assert MODAL(operator, bpy.context, TIMER) == {'FINISHED'}  # the modal just leaves
@@ -267,7 +267,7 @@ def test_a_failing_tick_ends_the_session_and_the_add_on_stays_usable(setup, live
     assert MODAL(operator, bpy.context, TIMER) == {'CANCELLED'}
     assert runtime.state.live is None and session.timer is None
     assert runtime.state.ended.error and "has been removed" in runtime.state.ended.message
-    assert bpy.ops.mocap.live.poll() and not bpy.ops.mocap.live_stop.poll()
+    assert bpy.ops.lowcost_mocap.live.poll() and not bpy.ops.lowcost_mocap.live_stop.poll()
     start_live()
     assert runtime.state.live is not session
 
@@ -287,7 +287,7 @@ def test_loading_a_file_ends_live_and_keeps_the_take_csv(setup):
         session, operator = start_live()
         MODAL(operator, bpy.context, TIMER)
         settings.live.take_name = "Lost"
-        assert bpy.ops.mocap.record_start() == {'FINISHED'}
+        assert bpy.ops.lowcost_mocap.record_start() == {'FINISHED'}
         csv_path = session.recorder.csv_path
         setup.clock.now += 1.0
         bpy.ops.wm.read_homefile(use_empty=True)  # load_pre runs the add-on's handler
@@ -310,7 +310,7 @@ def test_the_end_of_a_replay_is_an_ended_state_and_keys_the_take(setup, live_add
     session.source.start()  # replay from the test's clock
     MODAL(operator, bpy.context, TIMER)
     settings.live.take_name = "Whole"
-    assert bpy.ops.mocap.record_start() == {'FINISHED'}
+    assert bpy.ops.lowcost_mocap.record_start() == {'FINISHED'}
     settings.live.take_name = "Renamed meanwhile"  # the take keeps the name it started with
     clock.now += 100.0  # past the end of the take
     MODAL(operator, bpy.context, TIMER)  # shows the last frame
@@ -332,7 +332,7 @@ def test_live_operator_reports_a_missing_model():
     addon.register()
     try:
         with pytest.raises(RuntimeError, match="choose a model file"):
-            bpy.ops.mocap.live()
+            bpy.ops.lowcost_mocap.live()
         assert runtime.state.live is None
     finally:
         addon.unregister()
@@ -342,7 +342,7 @@ def test_live_operator_starts_a_session_and_unregister_stops_it(setup):
     register_with_settings(setup)
     try:
         session, _ = start_live()
-        assert not bpy.ops.mocap.live.poll()  # one live session at a time
+        assert not bpy.ops.lowcost_mocap.live.poll()  # one live session at a time
         assert session.source.latest_frame() is not None  # the replay was started
     finally:
         addon.unregister()

@@ -27,7 +27,7 @@ def test_register_adds_everything_and_unregister_removes_it_all():
             assert hasattr(bpy.context.scene, "lowcost_mocap")
             assert {p.bl_category for p in panels.CLASSES} == {"Mocap"}
             assert {p.bl_space_type for p in panels.CLASSES} == {"VIEW_3D"}
-            assert all(op.bl_idname.startswith("mocap.") for op in operators.CLASSES)
+            assert all(op.bl_idname.startswith("lowcost_mocap.") for op in operators.CLASSES)
             assert bpy.context.scene.lowcost_mocap.live.take_name == "Take"
         finally:
             addon.unregister()
@@ -45,12 +45,12 @@ def test_operators_report_missing_settings_instead_of_failing():
     empty_scene()
     addon.register()
     try:
-        for operator in (bpy.ops.mocap.bake, bpy.ops.mocap.load_model, bpy.ops.mocap.bone_map_auto,
-                         bpy.ops.mocap.create_armature):
+        for operator in (bpy.ops.lowcost_mocap.bake, bpy.ops.lowcost_mocap.load_model, bpy.ops.lowcost_mocap.bone_map_auto,
+                         bpy.ops.lowcost_mocap.create_armature):
             with pytest.raises(RuntimeError, match="choose (a|the)"):
                 operator()
-        assert not bpy.ops.mocap.live_stop.poll()
-        assert not bpy.ops.mocap.record_start.poll()
+        assert not bpy.ops.lowcost_mocap.live_stop.poll()
+        assert not bpy.ops.lowcost_mocap.record_start.poll()
     finally:
         addon.unregister()
 
@@ -64,7 +64,7 @@ def test_panels_draw_existing_properties_and_operators():
         settings = bpy.context.scene.lowcost_mocap
         settings.model.filepath = str(small_model_files()[0])
         settings.rig.armature = cmu_rig()
-        bpy.ops.mocap.load_model()
+        bpy.ops.lowcost_mocap.load_model()
         runtime.state.training = TrainingJob(small_model_files()[2], "knn", {}, "unused.npz")
         recorder = PanelRecorder()
         for kind in ('WII', 'FILE', 'SIMULATED'):
@@ -72,8 +72,8 @@ def test_panels_draw_existing_properties_and_operators():
             for panel in panels.CLASSES:
                 panel.draw(SimpleNamespace(layout=recorder), bpy.context)
         drawn = recorder.drawn
-        assert {"mocap.live", "mocap.bake", "mocap.train_model", "mocap.devices_scan",
-                "mocap.bone_map_auto", "mocap.record_start", "progress"} <= set(drawn)
+        assert {"lowcost_mocap.live", "lowcost_mocap.bake", "lowcost_mocap.train_model", "lowcost_mocap.devices_scan",
+                "lowcost_mocap.bone_map_auto", "lowcost_mocap.record_start", "progress"} <= set(drawn)
         assert drawn.count("bone") >= 3 * 21  # one bone field per joint of the model
     finally:
         runtime.state.training = None

@@ -45,8 +45,8 @@ for panel in (panels.VIEW3D_PT_mocap_model, panels.VIEW3D_PT_mocap_source):
 print(json.dumps({{"training": runtime.state.training is not None,
                    "scanning": runtime.state.scanning, "drawn": recorder.drawn,
                    "texts": recorder.operator_texts,
-                   "train_poll": model.MOCAP_OT_train_model.poll(bpy.context),
-                   "scan_poll": devices.MOCAP_OT_devices_scan.poll(bpy.context),
+                   "train_poll": model.LOWCOST_MOCAP_OT_train_model.poll(bpy.context),
+                   "scan_poll": devices.LOWCOST_MOCAP_OT_devices_scan.poll(bpy.context),
                    "kind": bpy.context.scene.lowcost_mocap.source.kind,
                    "serials": [r.serial for r in bpy.context.scene.lowcost_mocap.source.sensors]}}))
 sys.stdout.flush()
@@ -69,7 +69,7 @@ def test_a_file_saved_mid_training_mid_scan_and_live_reopens_with_nothing_runnin
     try:
         settings = bpy.context.scene.lowcost_mocap
         settings.model.filepath = str(small_model_files()[0])
-        assert bpy.ops.mocap.load_model() == {'FINISHED'}
+        assert bpy.ops.lowcost_mocap.load_model() == {'FINISHED'}
         settings.source.kind = 'WII'
         remote = SimulatedRemote(serial="00:1f:32:00:00:01", path=b"/dev/hidraw0")
         monkeypatch.setattr(hid_transport, "load_backend", lambda: FakeHidModule([remote]))
@@ -122,10 +122,10 @@ def test_a_training_whose_file_was_replaced_stops_and_frees_the_train_buttons(re
     operator = SimpleNamespace(_timer="timer")
     context = SimpleNamespace(window_manager=SimpleNamespace(
         event_timer_remove=lambda timer: removed.append(timer)))
-    model_operators.MOCAP_OT_train_model.cancel(operator, context)
+    model_operators.LOWCOST_MOCAP_OT_train_model.cancel(operator, context)
     assert removed == ["timer"] and operator._timer is None
     assert job.finished and job.cancelled and job.process.returncode is not None
-    assert runtime.state.training is None and model_operators.MOCAP_OT_train_model.poll(
+    assert runtime.state.training is None and model_operators.LOWCOST_MOCAP_OT_train_model.poll(
         bpy.context)
     assert runtime.state.model_status == "training cancelled"
     assert not output.exists() and bpy.context.scene.lowcost_mocap.model.filepath == ""

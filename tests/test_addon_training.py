@@ -219,13 +219,13 @@ def test_train_operator_shows_per_take_progress_and_loads_the_model(registered, 
     output = temp_dir() / "panel-model.npz"
     model_operators.start_training(bpy.context, str(output))
     assert runtime.state.training is not None
-    assert not model_operators.MOCAP_OT_train_model.poll(bpy.context)
-    seen, reports = run_modal(model_operators.MOCAP_OT_train_model, bpy.context)
+    assert not model_operators.LOWCOST_MOCAP_OT_train_model.poll(bpy.context)
+    seen, reports = run_modal(model_operators.LOWCOST_MOCAP_OT_train_model, bpy.context)
     progress = [fraction for fraction, _ in seen]
     assert progress == sorted(progress) and progress[-1] == pytest.approx(1.0)
     assert any(status.startswith("training: reading data: 1/2 takes") and
                fraction == pytest.approx(READ_SHARE / 2) for fraction, status in seen)
-    assert runtime.state.training is None and model_operators.MOCAP_OT_train_model.poll(
+    assert runtime.state.training is None and model_operators.LOWCOST_MOCAP_OT_train_model.poll(
         bpy.context)
     status = runtime.state.model_status
     assert model.filepath == str(output) and status == "knn model, 21 joints, 8 sensors"
@@ -252,11 +252,11 @@ def test_train_default_model_trains_the_default_method_on_the_embedded_takes(
                                progress=lambda **k: drawn.append(("progress", k["factor"])))
     recorder.box = recorder.column = recorder.row = recorder.split = lambda *a, **k: recorder
     panels.VIEW3D_PT_mocap_model.draw(SimpleNamespace(layout=recorder), bpy.context)
-    assert "mocap.train_default_model" in drawn and ("progress", 0.0) in drawn
+    assert "lowcost_mocap.train_default_model" in drawn and ("progress", 0.0) in drawn
     assert f"{DEFAULT_METHOD} on the embedded CMU takes" in [d.get("text") for d in drawn
                                                             if isinstance(d, dict)]
 
-    seen, reports = run_modal(model_operators.MOCAP_OT_train_default_model, bpy.context)
+    seen, reports = run_modal(model_operators.LOWCOST_MOCAP_OT_train_default_model, bpy.context)
     assert seen[-1][0] == pytest.approx(1.0) and reports[0][0] == {'INFO'}
     assert registered.model.filepath == str(output)
     assert load_model(output).method == DEFAULT_METHOD
@@ -295,7 +295,7 @@ def test_an_error_in_the_child_is_one_line_and_writes_nothing(registered):
     registered.model.method = 'knn'
     model_operators.start_training(bpy.context, str(output))
     job = runtime.state.training
-    seen, reports = run_modal(model_operators.MOCAP_OT_train_model, bpy.context)
+    seen, reports = run_modal(model_operators.LOWCOST_MOCAP_OT_train_model, bpy.context)
     assert job.process.returncode == 2 and str(not_a_database) in job.error
     assert "\n" not in job.error and "Traceback" not in job.error
     status = runtime.state.model_status
@@ -336,15 +336,15 @@ def test_cancel_training_stops_the_child_and_keeps_the_old_model(registered, cmu
     model_operators.start_training(bpy.context, str(output))
     job = runtime.state.training
     started_reading(job)
-    assert bpy.ops.mocap.train_cancel() == {'FINISHED'}
+    assert bpy.ops.lowcost_mocap.train_cancel() == {'FINISHED'}
     assert ended(job.process) and job.finished and job.cancelled and job.error == "cancelled"
     assert job.process.returncode == 130  # stopped by itself (STOPPED_STATUS), not killed
     assert runtime.state.training is None and runtime.state.model_status == "training cancelled"
     assert output.read_bytes() == b"the model trained before" and partial_files(folder) == []
-    assert not bpy.ops.mocap.train_cancel.poll()
+    assert not bpy.ops.lowcost_mocap.train_cancel.poll()
     follower = SimpleNamespace(_job=job, _timer=bpy.context.window_manager.event_timer_add(
         1.0, window=bpy.context.window))  # the Train operator that started it
-    result = model_operators.MOCAP_OT_train_model.modal(follower, bpy.context,
+    result = model_operators.LOWCOST_MOCAP_OT_train_model.modal(follower, bpy.context,
                                                         SimpleNamespace(type='TIMER'))
     assert result == {'CANCELLED'} and follower._timer is None
 

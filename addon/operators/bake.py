@@ -18,10 +18,10 @@ def bake_mounts(bake_settings, sensor_file, layout):
     return take_mounts(sensor_file, layout, chosen)
 
 
-class MOCAP_OT_bake(bpy.types.Operator):
+class LOWCOST_MOCAP_OT_bake(bpy.types.Operator):
     """Synthesize the sensor file into a new action on the armature (own NLA track)"""
 
-    bl_idname = "mocap.bake"
+    bl_idname = "lowcost_mocap.bake"
     bl_label = "Bake"
     bl_options = {'REGISTER', 'UNDO'}
 
@@ -45,4 +45,4 @@ class MOCAP_OT_bake(bpy.types.Operator):
         return {'FINISHED'}
 
 
-CLASSES = (MOCAP_OT_bake,)
+CLASSES = (LOWCOST_MOCAP_OT_bake,)

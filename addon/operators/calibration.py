@@ -78,11 +78,11 @@ def finish_calibration(context, run):
     return {'INFO'}, text
 
 
-class MOCAP_OT_calibrate(bpy.types.Operator):
+class LOWCOST_MOCAP_OT_calibrate(bpy.types.Operator):
     """Measure how each sensor sits on its limb: follow the countdown's poses (about 20 s). A
     sensor file source reads its Calibration Recording at once"""
 
-    bl_idname = "mocap.calibrate"
+    bl_idname = "lowcost_mocap.calibrate"
     bl_label = "Calibrate"
 
     _run = None
@@ -135,10 +135,10 @@ class MOCAP_OT_calibrate(bpy.types.Operator):
             self._timer = None
 
 
-class MOCAP_OT_calibrate_cancel(bpy.types.Operator):
+class LOWCOST_MOCAP_OT_calibrate_cancel(bpy.types.Operator):
     """Stop the calibration under way (the mounts stay as they were)"""
 
-    bl_idname = "mocap.calibrate_cancel"
+    bl_idname = "lowcost_mocap.calibrate_cancel"
     bl_label = "Cancel"
 
     @classmethod
@@ -152,16 +152,16 @@ class MOCAP_OT_calibrate_cancel(bpy.types.Operator):
         return {'FINISHED'}
 
 
-class MOCAP_OT_calibration_forget(bpy.types.Operator):
+class LOWCOST_MOCAP_OT_calibration_forget(bpy.types.Operator):
     """Forget the calibration of the sensors under the Source panel's source: their readings are
     used as if strapped as recommended"""
 
-    bl_idname = "mocap.calibration_forget"
+    bl_idname = "lowcost_mocap.calibration_forget"
     bl_label = "Forget"
 
     @classmethod
     def poll(cls, context):
-        return MOCAP_OT_calibrate.poll(context)
+        return LOWCOST_MOCAP_OT_calibrate.poll(context)
 
     def execute(self, context):
         source_settings = settings(context).source
@@ -172,4 +172,4 @@ class MOCAP_OT_calibration_forget(bpy.types.Operator):
         return {'FINISHED'}
 
 
-CLASSES = (MOCAP_OT_calibrate, MOCAP_OT_calibrate_cancel, MOCAP_OT_calibration_forget)
+CLASSES = (LOWCOST_MOCAP_OT_calibrate, LOWCOST_MOCAP_OT_calibrate_cancel, LOWCOST_MOCAP_OT_calibration_forget)

@@ -177,10 +177,10 @@ def scan_report():
     return {'INFO'}, text
 
 
-class MOCAP_OT_devices_scan(bpy.types.Operator):
+class LOWCOST_MOCAP_OT_devices_scan(bpy.types.Operator):
     """Look for paired Wii Remotes (Bluetooth HID) and read their extension and battery"""
 
-    bl_idname = "mocap.devices_scan"
+    bl_idname = "lowcost_mocap.devices_scan"
     bl_label = "Scan"
 
     _scan = None
@@ -220,10 +220,10 @@ class MOCAP_OT_devices_scan(bpy.types.Operator):
         self._timer = None
 
 
-class MOCAP_OT_devices_default_assignment(bpy.types.Operator):
+class LOWCOST_MOCAP_OT_devices_default_assignment(bpy.types.Operator):
     """Assign player k+1's remote to sensors 2k (its own accelerometer) and 2k+1 (Nunchuk)"""
 
-    bl_idname = "mocap.devices_default_assignment"
+    bl_idname = "lowcost_mocap.devices_default_assignment"
     bl_label = "Default Assignment"
 
     @reports_errors
@@ -232,10 +232,10 @@ class MOCAP_OT_devices_default_assignment(bpy.types.Operator):
         return {'FINISHED'}
 
 
-class MOCAP_OT_assignment_save(bpy.types.Operator, ExportHelper):
+class LOWCOST_MOCAP_OT_assignment_save(bpy.types.Operator, ExportHelper):
     """Save which remote and accelerometer feeds each sensor (.json, pinned by serial when known)"""
 
-    bl_idname = "mocap.assignment_save"
+    bl_idname = "lowcost_mocap.assignment_save"
     bl_label = "Save Assignment"
 
     filename_ext = ".json"
@@ -257,10 +257,10 @@ class MOCAP_OT_assignment_save(bpy.types.Operator, ExportHelper):
         return {'FINISHED'}
 
 
-class MOCAP_OT_assignment_load(bpy.types.Operator, ImportHelper):
+class LOWCOST_MOCAP_OT_assignment_load(bpy.types.Operator, ImportHelper):
     """Load a sensor assignment (.json) onto the model's sensors"""
 
-    bl_idname = "mocap.assignment_load"
+    bl_idname = "lowcost_mocap.assignment_load"
     bl_label = "Load Assignment"
 
     filter_glob: StringProperty(default="*.json", options={'HIDDEN'})
@@ -280,10 +280,10 @@ class MOCAP_OT_assignment_load(bpy.types.Operator, ImportHelper):
         return {'FINISHED'}
 
 
-class MOCAP_OT_copy_text(bpy.types.Operator):
+class LOWCOST_MOCAP_OT_copy_text(bpy.types.Operator):
     """Copy the whole message, with its setup steps and commands, to the clipboard"""
 
-    bl_idname = "mocap.copy_text"
+    bl_idname = "lowcost_mocap.copy_text"
     bl_label = "Copy Setup Steps"
     bl_options = {'INTERNAL'}
 
@@ -295,5 +295,5 @@ class MOCAP_OT_copy_text(bpy.types.Operator):
         return {'FINISHED'}
 
 
-CLASSES = (MOCAP_OT_devices_scan, MOCAP_OT_copy_text, MOCAP_OT_devices_default_assignment, MOCAP_OT_assignment_save,
-           MOCAP_OT_assignment_load)
+CLASSES = (LOWCOST_MOCAP_OT_devices_scan, LOWCOST_MOCAP_OT_copy_text, LOWCOST_MOCAP_OT_devices_default_assignment, LOWCOST_MOCAP_OT_assignment_save,
+           LOWCOST_MOCAP_OT_assignment_load)

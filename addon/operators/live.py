@@ -130,10 +130,10 @@ def stop_recording(operator):
     return action
 
 
-class MOCAP_OT_live(bpy.types.Operator):
+class LOWCOST_MOCAP_OT_live(bpy.types.Operator):
     """Drive the armature live from the sensor source (Esc or Stop ends)"""
 
-    bl_idname = "mocap.live"
+    bl_idname = "lowcost_mocap.live"
     bl_label = "Start Live"
     bl_options = {'REGISTER'}
 
@@ -178,10 +178,10 @@ class MOCAP_OT_live(bpy.types.Operator):
             end_live("cancelled")
 
 
-class MOCAP_OT_live_stop(bpy.types.Operator):
+class LOWCOST_MOCAP_OT_live_stop(bpy.types.Operator):
     """Stop driving the armature (a take being recorded is keyed)"""
 
-    bl_idname = "mocap.live_stop"
+    bl_idname = "lowcost_mocap.live_stop"
     bl_label = "Stop Live"
 
     @classmethod
@@ -194,10 +194,10 @@ class MOCAP_OT_live_stop(bpy.types.Operator):
         return {'FINISHED'}
 
 
-class MOCAP_OT_record_start(bpy.types.Operator):
+class LOWCOST_MOCAP_OT_record_start(bpy.types.Operator):
     """Record the live take: its sensor CSV is written as it goes, its keys on Stop Recording"""
 
-    bl_idname = "mocap.record_start"
+    bl_idname = "lowcost_mocap.record_start"
     bl_label = "Record"
 
     @classmethod
@@ -216,10 +216,10 @@ class MOCAP_OT_record_start(bpy.types.Operator):
         return {'FINISHED'}
 
 
-class MOCAP_OT_record_stop(bpy.types.Operator):
+class LOWCOST_MOCAP_OT_record_stop(bpy.types.Operator):
     """End the take and key it into a new action on its own NLA track"""
 
-    bl_idname = "mocap.record_stop"
+    bl_idname = "lowcost_mocap.record_stop"
     bl_label = "Stop Recording"
 
     @classmethod
@@ -235,4 +235,4 @@ class MOCAP_OT_record_stop(bpy.types.Operator):
         return {'FINISHED'}
 
 
-CLASSES = (MOCAP_OT_live, MOCAP_OT_live_stop, MOCAP_OT_record_start, MOCAP_OT_record_stop)
+CLASSES = (LOWCOST_MOCAP_OT_live, LOWCOST_MOCAP_OT_live_stop, LOWCOST_MOCAP_OT_record_start, LOWCOST_MOCAP_OT_record_stop)

@@ -37,10 +37,10 @@ def model_loaded(context, package):
                                   f"{len(package.layout.names)} sensors")
 
 
-class MOCAP_OT_load_model(bpy.types.Operator):
+class LOWCOST_MOCAP_OT_load_model(bpy.types.Operator):
     """Load the model file and show its sensors and joints"""
 
-    bl_idname = "mocap.load_model"
+    bl_idname = "lowcost_mocap.load_model"
     bl_label = "Load Model"
 
     def execute(self, context):
@@ -189,10 +189,10 @@ class TrainingOperator:
         runtime.state.cancel_training()
 
 
-class MOCAP_OT_train_model(TrainingOperator, bpy.types.Operator):
+class LOWCOST_MOCAP_OT_train_model(TrainingOperator, bpy.types.Operator):
     """Train a model from a database or a folder of BVH takes, in the background"""
 
-    bl_idname = "mocap.train_model"
+    bl_idname = "lowcost_mocap.train_model"
     bl_label = "Train Model"
 
     filepath: StringProperty(subtype='FILE_PATH', description="Model file to write")
@@ -208,21 +208,21 @@ class MOCAP_OT_train_model(TrainingOperator, bpy.types.Operator):
         return panel_training_job(context, self.filepath)
 
 
-class MOCAP_OT_train_default_model(TrainingOperator, bpy.types.Operator):
+class LOWCOST_MOCAP_OT_train_default_model(TrainingOperator, bpy.types.Operator):
     """Train the default method on the embedded CMU takes, save the model (Default Model File,
     else the add-on's user data folder) and load it"""
 
-    bl_idname = "mocap.train_default_model"
+    bl_idname = "lowcost_mocap.train_default_model"
     bl_label = "Train Default Model"
 
     def job(self, context):
         return default_training_job(context)
 
 
-class MOCAP_OT_train_cancel(bpy.types.Operator):
+class LOWCOST_MOCAP_OT_train_cancel(bpy.types.Operator):
     """Stop the training under way (the model file stays as it was)"""
 
-    bl_idname = "mocap.train_cancel"
+    bl_idname = "lowcost_mocap.train_cancel"
     bl_label = "Cancel Training"
 
     @classmethod
@@ -236,5 +236,5 @@ class MOCAP_OT_train_cancel(bpy.types.Operator):
         return {'FINISHED'}
 
 
-CLASSES = (MOCAP_OT_load_model, MOCAP_OT_train_model, MOCAP_OT_train_default_model,
-           MOCAP_OT_train_cancel)
+CLASSES = (LOWCOST_MOCAP_OT_load_model, LOWCOST_MOCAP_OT_train_model, LOWCOST_MOCAP_OT_train_default_model,
+           LOWCOST_MOCAP_OT_train_cancel)

@@ -9,10 +9,10 @@ from .common import absolute, armature, bone_map, model_package, reports_errors,
     show_bone_map
 
 
-class MOCAP_OT_bone_map_auto(bpy.types.Operator):
+class LOWCOST_MOCAP_OT_bone_map_auto(bpy.types.Operator):
     """Fill the bone map from the rig's bone names (CMU, Mixamo, Rigify, .L/.R, _l/_r, ...)"""
 
-    bl_idname = "mocap.bone_map_auto"
+    bl_idname = "lowcost_mocap.bone_map_auto"
     bl_label = "Auto-Fill"
 
     @reports_errors
@@ -25,10 +25,10 @@ class MOCAP_OT_bone_map_auto(bpy.types.Operator):
         return {'FINISHED'}
 
 
-class MOCAP_OT_bone_map_save(bpy.types.Operator, ExportHelper):
+class LOWCOST_MOCAP_OT_bone_map_save(bpy.types.Operator, ExportHelper):
     """Save the bone map as a preset (.json)"""
 
-    bl_idname = "mocap.bone_map_save"
+    bl_idname = "lowcost_mocap.bone_map_save"
     bl_label = "Save Preset"
 
     filename_ext = ".json"
@@ -45,10 +45,10 @@ class MOCAP_OT_bone_map_save(bpy.types.Operator, ExportHelper):
         return {'FINISHED'}
 
 
-class MOCAP_OT_bone_map_load(bpy.types.Operator, ImportHelper):
+class LOWCOST_MOCAP_OT_bone_map_load(bpy.types.Operator, ImportHelper):
     """Load a bone map preset (.json)"""
 
-    bl_idname = "mocap.bone_map_load"
+    bl_idname = "lowcost_mocap.bone_map_load"
     bl_label = "Load Preset"
 
     filter_glob: StringProperty(default="*.json", options={'HIDDEN'})
@@ -62,10 +62,10 @@ class MOCAP_OT_bone_map_load(bpy.types.Operator, ImportHelper):
         return {'FINISHED'}
 
 
-class MOCAP_OT_create_armature(bpy.types.Operator):
+class LOWCOST_MOCAP_OT_create_armature(bpy.types.Operator):
     """Add the model's own skeleton as an armature (selected and active), mapped joint to bone"""
 
-    bl_idname = "mocap.create_armature"
+    bl_idname = "lowcost_mocap.create_armature"
     bl_label = "Add Model Armature"
     bl_options = {'REGISTER', 'UNDO'}
 
@@ -87,5 +87,5 @@ class MOCAP_OT_create_armature(bpy.types.Operator):
         return {'FINISHED'}
 
 
-CLASSES = (MOCAP_OT_bone_map_auto, MOCAP_OT_bone_map_save, MOCAP_OT_bone_map_load,
-           MOCAP_OT_create_armature)
+CLASSES = (LOWCOST_MOCAP_OT_bone_map_auto, LOWCOST_MOCAP_OT_bone_map_save, LOWCOST_MOCAP_OT_bone_map_load,
+           LOWCOST_MOCAP_OT_create_armature)
