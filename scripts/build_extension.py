@@ -1,11 +1,12 @@
-"""Build the Blender extension package(s): resolve and fetch the wheels, validate, build.
+"""Build the Blender extension package(s): the wheels, the pretrained model, validate, build.
 
     python scripts/build_extension.py                 # resolve + fetch the wheels, write the
-                                                      # manifest's list, validate, build one
-                                                      # .zip per platform
+                                                      # manifest's list, train (or reuse) the
+                                                      # default model, check the wheels alone,
+                                                      # validate, build one .zip per platform
     python scripts/build_extension.py --platform linux-x64 --python 3.13   # one platform/Python
     python scripts/build_extension.py --no-fetch      # the manifest's list, wheels already in wheels/
-    python scripts/build_extension.py --no-wheels     # a package without wheels (tests)
+    python scripts/build_extension.py --no-wheels --no-model    # a bare package (tests)
 
 Steps:
 1. Resolve: for every platform of :data:`PLATFORMS` and Python of :data:`PYTHONS`, pip's own
@@ -22,21 +23,44 @@ Steps:
 4. Stage the package (root ``__init__.py``, the manifest with ``platforms`` set to those
    built, ``addon/``, ``mocap_core/``, the wheels) in a temporary folder, so the build never
    sees tests, scripts or virtualenvs.
-5. Validate with Blender's own extension tool (``blender_ext.py`` of the installed ``bpy``
+5. The pretrained default model (``models/default_model.npz`` in the package): the core's
+   default method trained on the embedded takes through the very path of the add-on's Train
+   Default Model (a :class:`~mocap_core.training_process.TrainingProcess` child), with fixed
+   seeds and one BLAS thread, so a rebuild on the same machine writes the same bytes. Whatever
+   the core's default is at build time is what ships: the model is never checked in. It is
+   cached in ``out/extension-model/`` under a hash of everything it depends on (the core's
+   sources and data, Python, numpy, scipy and scikit-learn); ``--retrain`` trains anew.
+   Beside it ``default_model.json`` records its size, hash and the training's stage times
+   with a speed probe of the build machine (the add-on scales them to the user's machine to
+   say how long Train Default Model will take).
+6. The wheels alone: for every Python of the build found on this machine (``pythonX.Y`` on
+   ``PATH``, pyenv's, or ``--test-python X.Y=PATH``), the bundled wheels of this machine's
+   platform are unpacked into an empty folder and, in an interpreter without site-packages
+   (``-I -S``) beside only the numpy that Blender ships for that Python, the add-on's
+   libraries are imported and the bundled model is loaded and run (or, without one, a small
+   model trained). Pythons not found are named.
+7. Validate with Blender's own extension tool (``blender_ext.py`` of the installed ``bpy``
    module, with Blender's tag list) and build, split per platform when wheels are bundled.
 
 Exit status 0 on success, 1 when a step fails (its message on stderr).
 """
 
 import argparse
+import glob
+import hashlib
 import importlib.util
 import json
+import os
+import platform as machine
 import re
 import shutil
 import subprocess
 import sys
 import tempfile
+import textwrap
 import time
+import zipfile
+from importlib.metadata import version as installed_version
 from pathlib import Path
 
 from mocap_core.fileio import write_text
@@ -54,10 +78,12 @@ MANIFEST = "blender_manifest.toml"
 #: What the add-on itself imports besides numpy (pinned); their dependencies come from pip.
 REQUIREMENTS = ("scipy==1.17.1", "scikit-learn==1.9.1", "hidapi==0.15.0")
 
-#: Python of the supported Blenders -> the numpy that Blender ships with it (never bundled;
-#: the resolution must accept it). 3.11: Blender 4.2 to 5.0; 3.13: Blender 5.1 and later and
-#: distribution builds such as Debian's Blender 4.3 (numpy 2.2.4).
-BLENDER_NUMPY = {"3.11": "1.26.4", "3.13": "2.2.4"}
+#: Python of the supported Blenders -> the oldest numpy a Blender ships with it (never bundled;
+#: the resolution must accept it). 3.11: blender.org's Blender 4.2 to 5.0 (numpy 1.26.4);
+#: 3.13: blender.org's 5.1 to 5.3 (numpy 2.3) and distribution builds such as Debian's
+#: Blender 4.3 (numpy 2.2.4); 3.14: distribution builds such as Debian unstable's Blender 5.2.2
+#: (numpy 2.4.6).
+BLENDER_NUMPY = {"3.11": "1.26.4", "3.13": "2.2.4", "3.14": "2.4.6"}
 PYTHONS = tuple(BLENDER_NUMPY)
 
 #: Blender platform -> pip ``--platform`` tags, most compatible first.
@@ -87,12 +113,25 @@ PLATFORM_MARKERS = {
 #: Never bundled: Blender ships it.
 BLENDER_PROVIDED = {"numpy"}
 
-#: What the package holds (besides the wheels).
+#: What the package holds (besides the wheels and the model).
 PACKAGE_FILES = ("__init__.py", MANIFEST, "addon", "mocap_core")
+
+#: The pretrained model in the package: ``models/<file>`` (the add-on's ``BUNDLED_MODEL``).
+MODEL_DIR = "models"
+MODEL_FILE = "default_model.npz"
+MODEL_INFO = "default_model.json"
+#: Where built models are cached, under a hash of their inputs.
+MODEL_CACHE = REPO_ROOT / "out" / "extension-model"
+#: Environment of the model's training child: one thread for every BLAS and OpenMP pool, so
+#: the sums are made in one order whatever the machine's load (the same bytes on a rebuild).
+SINGLE_THREADED = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
+                                          "MKL_NUM_THREADS", "BLIS_NUM_THREADS",
+                                          "VECLIB_MAXIMUM_THREADS")}
 
 _WHEELS_LIST = re.compile(r"^wheels\s*=\s*\[.*?\]", re.MULTILINE | re.DOTALL)
 _WHEELS_ENTRY = re.compile(r'"\./wheels/([^"]+\.whl)"')
 _PLATFORMS_LIST = re.compile(r"^platforms\s*=\s*\[.*?\]", re.MULTILINE | re.DOTALL)
+_VERSION_LINE = re.compile(r'^version\s*=\s*"[^"]*"', re.MULTILINE)
 
 
 class BuildError(Exception):
@@ -115,7 +154,22 @@ def parse_args(argv):
                         help="where the .zip package(s) go (default: out/extension)")
     parser.add_argument("--blender-ext", type=Path, default=None,
                         help="Blender's blender_ext.py (default: the one of the installed bpy)")
-    return parser.parse_args(argv)
+    parser.add_argument("--no-model", action="store_true",
+                        help="no pretrained model in the package (tests)")
+    parser.add_argument("--model-file", type=Path, default=None,
+                        help="bundle this model file instead of training the default one")
+    parser.add_argument("--retrain", action="store_true",
+                        help="train the default model even if the cache holds it")
+    parser.add_argument("--no-wheel-check", action="store_true",
+                        help="skip importing the bundled wheels alone")
+    parser.add_argument("--test-python", action="append", default=[], metavar="X.Y=PATH",
+                        help="an interpreter for the wheel check (repeatable; default: "
+                             "pythonX.Y on PATH and pyenv's)")
+    args = parser.parse_args(argv)
+    for name in ("wheels_dir", "output_dir", "model_file", "blender_ext"):
+        if getattr(args, name) is not None:
+            setattr(args, name, getattr(args, name).resolve())
+    return args
 
 
 def _pip_target(platform, python):
@@ -247,8 +301,17 @@ def manifest_with_platforms(text, platforms):
     return _PLATFORMS_LIST.sub(lambda match: replacement, text, count=1)
 
 
-def stage_package(staging, manifest_text, wheels_dir, wheel_files):
-    """Copy the package files, ``manifest_text`` and the chosen wheels into ``staging``."""
+def manifest_with_version(text, version):
+    """The manifest ``text`` with its ``version = "..."`` line set to ``version``."""
+    if not _VERSION_LINE.search(text):
+        raise BuildError(f"{MANIFEST} has no 'version = \"...\"' line to fill in")
+    return _VERSION_LINE.sub(f'version = "{version}"', text, count=1)
+
+
+def stage_package(staging, manifest_text, wheels_dir, wheel_files, model=None, info=None):
+    """Copy the package files, ``manifest_text``, the chosen wheels and the ``model`` file with
+    its ``info`` (as :data:`MODEL_DIR`/:data:`MODEL_FILE` and :data:`MODEL_INFO`) into
+    ``staging``."""
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc")
     for name in PACKAGE_FILES:
         source = REPO_ROOT / name
@@ -261,6 +324,238 @@ def stage_package(staging, manifest_text, wheels_dir, wheel_files):
         (staging / "wheels").mkdir()
         for name in wheel_files:
             shutil.copy2(wheels_dir / name, staging / "wheels" / name)
+    if model is not None:
+        (staging / MODEL_DIR).mkdir()
+        shutil.copyfile(model, staging / MODEL_DIR / MODEL_FILE)
+        write_text(staging / MODEL_DIR / MODEL_INFO, json.dumps(info, indent=2) + "\n")
+
+
+# ------------------------------------------------------------------ the pretrained model
+
+def model_inputs():
+    """The files the default model depends on: the core's sources and its embedded data."""
+    core = REPO_ROOT / "mocap_core"
+    return sorted(path for path in core.rglob("*") if path.is_file()
+                  and "__pycache__" not in path.parts and path.suffix != ".pyc")
+
+
+def model_key():
+    """The cache key of the default model: a hash of :func:`model_inputs` (paths and bytes),
+    this Python, numpy, scipy and scikit-learn's versions, the machine and the thread
+    settings."""
+    digest = hashlib.sha256()
+    for path in model_inputs():
+        digest.update(path.relative_to(REPO_ROOT).as_posix().encode() + b"\0")
+        digest.update(path.read_bytes())
+    versions = [sys.version, machine.machine()] + [installed_version(name) for name in
+                                                   ("numpy", "scipy", "scikit-learn")]
+    digest.update(json.dumps([versions, SINGLE_THREADED]).encode())
+    return digest.hexdigest()[:20]
+
+
+def train_default_model(output):
+    """Train the core's default method on the embedded takes into ``output`` through the
+    add-on's own training path (a :class:`TrainingProcess` child, one BLAS thread, the takes
+    named relative to the repository so no path of this machine lands in the file) ->
+    ``{stage: seconds}``. BuildError if the training fails."""
+    from mocap_core import DEFAULT_METHOD, default_takes
+    from mocap_core.training_process import STAGES, TrainingProcess, TrainingSpec
+
+    takes = [path.relative_to(REPO_ROOT).as_posix() for path in default_takes()]
+    spec = TrainingSpec(inputs=takes, method=DEFAULT_METHOD, output=str(output), seed=0)
+    print(f"training the default model ({DEFAULT_METHOD} on {len(takes)} embedded takes, "
+          "one thread: a few minutes)", flush=True)
+    previous_dir, previous_env = os.getcwd(), dict(os.environ)
+    os.chdir(REPO_ROOT)
+    os.environ.update(SINGLE_THREADED)
+    try:
+        job = TrainingProcess(spec)
+        job.start()
+        seconds, stage, started = {}, None, time.monotonic()
+        while not job.finished:
+            if job.stage != stage:
+                now = time.monotonic()
+                if stage is not None:
+                    seconds[stage] = now - started
+                stage, started = job.stage, now
+                print(f"  {stage}", flush=True)
+            time.sleep(0.2)
+        if stage is not None and stage != STAGES[-1]:
+            seconds[stage] = time.monotonic() - started
+    finally:
+        os.chdir(previous_dir)
+        os.environ.clear()
+        os.environ.update(previous_env)
+    if job.error is not None:
+        raise BuildError(f"training the default model failed: {job.error}")
+    return {name: round(value, 2) for name, value in seconds.items() if name != STAGES[-1]}
+
+
+def default_model(retrain=False):
+    """``(model file, info dict)`` of the default model: from the cache when its key matches
+    (and ``retrain`` is not set), else trained now and cached."""
+    from mocap_core import DEFAULT_METHOD, __version__
+    from mocap_core.training_estimate import speed_probe
+
+    key = model_key()
+    cached, info_path = MODEL_CACHE / f"{key}.npz", MODEL_CACHE / f"{key}.json"
+    if cached.is_file() and info_path.is_file() and not retrain:
+        print(f"the default model of these sources is cached: {cached}")
+        return cached, json.loads(info_path.read_text(encoding="utf-8"))
+    MODEL_CACHE.mkdir(parents=True, exist_ok=True)
+    stages = train_default_model(cached)
+    data = cached.read_bytes()
+    info = {"format": "mocap-default-model-info", "version": 1, "method": DEFAULT_METHOD,
+            "core_version": __version__, "bytes": len(data),
+            "sha256": hashlib.sha256(data).hexdigest(), "stage_seconds": stages,
+            "probe_seconds": {name: round(value, 4) for name, value in speed_probe().items()},
+            "machine": f"{machine.system()} {machine.machine()}, {os.cpu_count()} CPUs",
+            "built": time.strftime("%Y-%m-%d")}
+    write_text(info_path, json.dumps(info, indent=2) + "\n")
+    return cached, info
+
+
+def model_for_package(args):
+    """``(model file, info dict)`` to bundle, or ``(None, None)`` with ``--no-model``."""
+    if args.no_model:
+        return None, None
+    if args.model_file is not None:
+        from mocap_core import load_model
+
+        data = args.model_file.read_bytes()
+        package = load_model(args.model_file)
+        return args.model_file, {"format": "mocap-default-model-info", "version": 1,
+                                 "method": package.method, "bytes": len(data),
+                                 "sha256": hashlib.sha256(data).hexdigest()}
+    return default_model(args.retrain)
+
+
+def model_sentence(info):
+    """One line naming the bundled model and its size."""
+    seconds = sum(info.get("stage_seconds", {}).values())
+    trained = f", trained in {seconds:.0f} s on {info['machine']}" if seconds else ""
+    return (f"bundled model: {info['method']}, {info['bytes'] / 1e6:.1f} MB, sha256 "
+            f"{info['sha256'][:12]}{trained}")
+
+
+# ----------------------------------------------------------------------- the wheels alone
+
+#: (system, machine) -> the Blender platform of a machine.
+MACHINE_PLATFORMS = {("Linux", "x86_64"): "linux-x64", ("Windows", "AMD64"): "windows-x64",
+                     ("Darwin", "arm64"): "macos-arm64", ("Darwin", "x86_64"): "macos-x64"}
+
+#: Run by a test interpreter: ``site numpy_only package_root [model]``; prints one REPORT line.
+WHEEL_CHECK = textwrap.dedent('''
+    import json, sys
+    site, numpy_only, root, model = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4:]
+    sys.path[:0] = [site, numpy_only, root]
+    import numpy, scipy, scipy.linalg, scipy.spatial, sklearn, sklearn.manifold
+    import sklearn.mixture, sklearn.neural_network, joblib, hid
+    from mocap_core import SensorLayout, load_model
+    if model:
+        package = load_model(model[0])
+        frames = numpy.zeros((30, package.layout.n_channels), dtype=numpy.float32)
+        frames[:, 1::3] = -1.0
+        poses = package.model.synthesizer().run(frames)
+        ran = [package.method, list(poses.shape)]
+    else:
+        from sklearn.neural_network import MLPRegressor
+        rng = numpy.random.default_rng(0)
+        MLPRegressor(hidden_layer_sizes=(8,), max_iter=3).fit(rng.normal(size=(64, 4)),
+                                                             rng.normal(size=64))
+        ran = ["MLPRegressor", [64, 4]]
+    modules = {name: sys.modules[name].__file__ for name in
+               ("numpy", "scipy", "sklearn", "joblib", "threadpoolctl", "hid")
+               if name in sys.modules}
+    print("REPORT " + json.dumps({"ran": ran, "modules": modules, "numpy": numpy.__version__,
+                                  "python": sys.version.split()[0]}))
+''')
+
+
+def this_platform():
+    """The Blender platform of this machine (None if it is none of :data:`PLATFORMS`)."""
+    return MACHINE_PLATFORMS.get((machine.system(), machine.machine()))
+
+
+def test_interpreters(pythons, given):
+    """``{python: interpreter path}`` for the wheel check: ``given`` (``X.Y=PATH`` strings),
+    else pyenv's newest ``X.Y.*``, else ``pythonX.Y`` on ``PATH`` (not a pyenv shim, which
+    runs only the version pyenv is set to); Pythons with none are left out."""
+    found = dict(item.split("=", 1) for item in given)
+    for python in pythons:
+        if python in found:
+            continue
+        candidates = sorted(glob.glob(os.path.expanduser(
+            f"~/.pyenv/versions/{python}.*/bin/python{python}")), reverse=True)
+        candidates.append(shutil.which(f"python{python}"))
+        path = next((c for c in candidates if c and "/shims/" not in c), None)
+        if path is not None:
+            found[python] = path
+    return {python: found[python] for python in pythons if python in found}
+
+
+def blender_numpy(wheels_dir, platform, python):
+    """The numpy wheel Blender ships for ``python`` (:data:`BLENDER_NUMPY`), downloaded into
+    ``wheels_dir/blender-numpy`` (never bundled)."""
+    folder = wheels_dir / "blender-numpy"
+    pin = f"numpy=={BLENDER_NUMPY[python]}"
+    tag = f"cp{python.replace('.', '')}"
+    found = [p for p in folder.glob(f"numpy-{BLENDER_NUMPY[python]}-{tag}-*.whl")
+             if _wheel_platforms(p.name) and platform in _wheel_platforms(p.name)]
+    if not found:
+        _run_pip(["download", "--quiet", "--no-deps", "--dest", str(folder),
+                  *_pip_target(platform, python), pin], f"download of {pin} for Python {python}")
+        found = [p for p in folder.glob(f"numpy-{BLENDER_NUMPY[python]}-{tag}-*.whl")]
+    return found[0]
+
+
+def check_wheels_alone(staging, wheels_dir, wheel_files, platform, python, interpreter, model):
+    """Unpack the wheels of ``wheel_files`` that fit ``platform`` / ``python`` and Blender's
+    numpy into empty folders, and in ``interpreter -I -S`` import the add-on's libraries and
+    run ``model`` (a path in ``staging``, or None: a small network is fitted) from them alone.
+    Returns the report line's dict; BuildError if it fails or imports from elsewhere."""
+    wanted = [name for name in wheel_files
+              if (_wheel_platforms(name) is None or platform in _wheel_platforms(name))
+              and python in _wheel_pythons(name)]
+    with tempfile.TemporaryDirectory(prefix="mocap-wheels-alone-") as folder:
+        site, numpy_only = Path(folder) / "site", Path(folder) / "numpy"
+        for name in wanted:
+            zipfile.ZipFile(wheels_dir / name).extractall(site)
+        zipfile.ZipFile(blender_numpy(wheels_dir, platform, python)).extractall(numpy_only)
+        command = [interpreter, "-I", "-S", "-c", WHEEL_CHECK, str(site), str(numpy_only),
+                   str(staging)] + ([str(model)] if model else [])
+        result = subprocess.run(command, capture_output=True, text=True, timeout=600)
+        if result.returncode != 0:
+            raise BuildError(f"the wheels alone fail on Python {python} ({interpreter}):\n"
+                             + result.stderr.strip()[-3000:])
+        line = next(l for l in result.stdout.splitlines() if l.startswith("REPORT "))
+        report = json.loads(line[len("REPORT "):])
+        for name, path in report["modules"].items():
+            expected = numpy_only if name == "numpy" else (site if name != "mocap_core"
+                                                            else staging)
+            if not Path(path).resolve().is_relative_to(Path(expected).resolve()):
+                raise BuildError(f"Python {python}: {name} was imported from {path}, not from "
+                                 "the bundled wheels")
+    return report
+
+
+def check_wheels(args, staging, wheel_files, pythons, model):
+    """:func:`check_wheels_alone` for every Python of ``pythons`` this machine has, on its
+    platform; prints what ran and which Pythons were not found."""
+    platform = this_platform()
+    if platform is None or platform not in (args.platform or PLATFORMS):
+        print(f"wheel check: skipped (this machine's platform is not built)")
+        return
+    interpreters = test_interpreters(pythons, args.test_python)
+    for python, interpreter in interpreters.items():
+        report = check_wheels_alone(staging, args.wheels_dir, wheel_files, platform, python,
+                                    interpreter, model)
+        print(f"wheel check: Python {report['python']} with Blender's numpy {report['numpy']}: "
+              f"the bundled wheels alone import and run {report['ran'][0]}")
+    missing = [python for python in pythons if python not in interpreters]
+    if missing:
+        print(f"wheel check: no interpreter here for Python {', '.join(missing)} (pass "
+              "--test-python X.Y=PATH)")
 
 
 def find_blender_ext():
@@ -312,7 +607,13 @@ def chosen_wheels(args, manifest_text, platforms, pythons):
 def build(args):
     """Run the steps; returns the built package paths."""
     manifest_path = REPO_ROOT / MANIFEST
+    from mocap_core import __version__
+
     manifest_text = manifest_path.read_text(encoding="utf-8")
+    if manifest_with_version(manifest_text, __version__) != manifest_text:
+        manifest_text = manifest_with_version(manifest_text, __version__)
+        write_text(manifest_path, manifest_text)
+        print(f"wrote the version of {manifest_path}: {__version__} (mocap_core.__version__)")
     platforms = args.platform or list(PLATFORMS)
     pythons = args.python or list(PYTHONS)
     wheel_files = []
@@ -325,12 +626,18 @@ def build(args):
     else:
         manifest_text = manifest_with_wheels(manifest_text, [])
     blender_ext = args.blender_ext or find_blender_ext()
+    model, info = model_for_package(args)
     args.output_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="mocap-extension-") as folder:
         staging = Path(folder) / "lowcost_mocap"
         staging.mkdir()
         stage_package(staging, manifest_with_platforms(manifest_text, platforms),
-                      args.wheels_dir, wheel_files)
+                      args.wheels_dir, wheel_files, model, info)
+        if model is not None:
+            print(model_sentence(info))
+        if wheel_files and not args.no_wheel_check:
+            check_wheels(args, staging, wheel_files, pythons,
+                         staging / MODEL_DIR / MODEL_FILE if model is not None else None)
         print(run_blender_ext(blender_ext, ["validate", str(staging)]))
         started = time.time()
         command = ["build", "--source-dir", str(staging), "--output-dir", str(args.output_dir)]
@@ -350,6 +657,7 @@ def main(argv=None):
         return 1
     for path in built:
         print(f"built {path}")
+        print(f"  {path.stat().st_size / 1e6:.1f} MB")
     return 0
 
 

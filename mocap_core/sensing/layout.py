@@ -60,6 +60,14 @@ class SensorSpec:
         object.__setattr__(self, "offset", tuple(offset.tolist()))
         object.__setattr__(self, "rotation", tuple(quat.as_unit(rotation).tolist()))
 
+    def axes(self):
+        """Where the device points, in the bone's frame: ``(front (3,), top (3,))`` unit
+        vectors of its front end (+x: a remote's IR end, a Nunchuk's C/Z end) and of its top
+        face (+z: the buttons, the stick)."""
+        rotation = np.asarray(self.rotation, dtype=np.float64)
+        return (quat.rotate(rotation, np.array([1.0, 0.0, 0.0])),
+                quat.rotate(rotation, np.array([0.0, 0.0, 1.0])))
+
 
 #: The method's 8 sensors (name, CMU bone, device) in channel order. Remote k (player LED k+1)
 #: carries sensors 2k (its own accelerometer) and 2k+1 (its Nunchuk).
