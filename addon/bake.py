@@ -1,91 +1,138 @@
-"""Baking: a whole take of sensor frames synthesized straight into an action on a rig.
+"""Baking: a whole take synthesized straight into an action on a rig, keyed on whole scene
+frames.
 
-Used by the Bake operator, the headless batch script and the benchmark. The synthesizer runs
-over the take in chunks (for progress), the poses are retargeted in one vectorized pass and keyed
-through :mod:`.keying`'s fast path. A sensor file's readings are turned into the model's mounting
-first (``mounts.apply_mounts``), with the mounts its caller chose (the take's own, beside it, by
-default: ``mounts.take_mounts``).
+:class:`BakeRun` is what the Bake operator polls: the take's synthesis runs on a thread (the
+core's :class:`~mocap_core.host_synthesis.TakeSynthesis`), so Blender keeps drawing and Esc
+can stop it; when it is done the poses are retargeted in one vectorized pass, resampled to
+whole scene frames (:func:`~mocap_core.retarget.resample_keys`) and keyed through
+:mod:`.keying`'s fast path. :func:`bake_sensor_file` and :func:`bake_motion` do the same at
+once, for the headless batch script and the benchmark. A sensor file's readings are turned into
+the model's mounting first (``apply_mounts``), with the mounts its caller chose (the take's own,
+beside it, by default).
 """
 
 import numpy as np
 
-from ..mocap_core import quat, read_sensor_csv
-from ..mocap_core.mounts import apply_mounts
+from ..mocap_core import (BoneMap, PoseSynthesis, Retargeter, TakeSynthesis, apply_mounts,
+                          read_sensor_csv, resample_keys)
 from . import keying
-from .rig import BoneMap, Retargeter, RigRest
-
-#: Frames synthesized between two progress reports.
-CHUNK_FRAMES = 1000
+from .rig import retargeter_for, rig_rest
 
 
-def retargeter_for(obj, package, bone_map):
-    """A :class:`~.rig.Retargeter` from ``package``'s model skeleton to the armature ``obj``."""
-    return Retargeter(package.skeleton, package.joint_names, bone_map, RigRest.from_object(obj))
+def take_keys(retargeter, times, poses, root_positions, start_frame, scene_fps):
+    """The keys of a synthesized take on whole scene frames: ``poses (n, 4K)`` (and the root's
+    ``root_positions (n, 3)`` m, or None) at ``times (n,)`` s, retargeted and resampled so
+    time ``t`` falls on frame ``start_frame + (t - t_0) * scene_fps``."""
+    locations = None if root_positions is None else retargeter.root_locations(root_positions)
+    return resample_keys(times, retargeter.local_rotations(poses), scene_fps, start_frame,
+                         locations)
 
 
-def synthesize(package, frames, progress=None):
-    """Poses ``(n, 4K)`` for sensor ``frames (n, C)`` g with a fresh synthesizer of the model.
-
-    ``progress``: optional callable given the fraction done (0..1) after each chunk of
-    ``CHUNK_FRAMES`` frames (the synthesizer's ``run_chunks``: the terms in blocks of chunks,
-    the next block's offloaded terms computed meanwhile).
-    """
-    synthesizer = package.model.synthesizer()
-    frames = np.asarray(frames, dtype=np.float32)
-    poses = np.empty((len(frames), 4 * len(package.joint_names)))
-    for start, chunk in synthesizer.run_chunks(frames, CHUNK_FRAMES):
-        poses[start:start + len(chunk)] = chunk
-        if progress is not None:
-            progress((start + len(chunk)) / len(frames))
-    return poses
+def key_synthesized(obj, retargeter, keys, action_name, active=True):
+    """Key ``keys`` onto ``obj``: the rotations of the mapped bones and, when the take moves
+    its root, the root bone's location; the new action becomes the armature's active action
+    (``active``) or goes on its own NLA track. Returns the action."""
+    root = retargeter.root_bone if keys.locations is not None else None
+    return keying.key_take(obj, keys, action_name, retargeter.bone_names, root, active)
 
 
 def bake_frames(obj, package, retargeter, times, frames, action_name, start_frame, scene_fps,
-                progress=None, poses=None):
-    """Synthesize ``frames (n, C)`` g at ``times (n,)`` s and key them onto ``obj`` (``poses``:
-    their synthesized poses ``(n, 4K)`` when already computed, e.g. by another process).
-
-    Key ``i`` lands on scene frame ``start_frame + (t_i - t_0) * scene_fps``. Returns the new
-    action (on its own NLA track of ``obj``).
-    """
+                progress=None, poses=None, active=True):
+    """Synthesize ``frames (n, C)`` g at ``times (n,)`` s and key them onto ``obj`` on whole
+    scene frames from ``start_frame`` (``poses``: their synthesized poses ``(n, 4K)`` when
+    already computed, e.g. by another process; ``progress(fraction)`` after each chunk).
+    Returns the new action."""
     times = np.asarray(times, dtype=np.float64)
     if len(times) == 0:
         raise ValueError("the take has no frames")
+    roots = None
     if poses is None:
-        poses = synthesize(package, frames, progress)
-    rotations = quat.make_continuous(retargeter.local_rotations(poses))
-    keys = start_frame + (times - times[0]) * scene_fps
-    return keying.bake_rotations(obj, action_name, retargeter.bone_names, keys, rotations)
+        poses, roots = PoseSynthesis(package).run(frames, progress)
+    keys = take_keys(retargeter, times, poses, roots, start_frame, scene_fps)
+    return key_synthesized(obj, retargeter, keys, action_name, active)
+
+
+def read_take_frames(csv_path, package, mounts=None):
+    """``(times (n,) s, frames (n, C) g)`` of the sensor CSV ``csv_path`` in the model's layout,
+    its readings turned into the model's mounting with ``mounts`` (None: as they are).
+
+    Raises :class:`~mocap_core.errors.SensorFileError` naming the file for a bad file or a
+    missing sensor."""
+    recording = read_sensor_csv(csv_path, layout=package.layout)
+    return recording.times, apply_mounts(recording.frames, package.layout, mounts)
 
 
 def bake_sensor_file(obj, package, bone_map, csv_path, action_name, start_frame, scene_fps,
-                     progress=None, mounts=None, poses=None):
-    """Read the sensor CSV ``csv_path`` (in the model's layout), turn its readings into the
-    model's mounting with ``mounts`` (:class:`~mocap_core.mounts.Mounts`, None: as they are)
-    and bake it onto ``obj`` (``poses``: as for :func:`bake_frames`).
-
-    Raises :class:`~mocap_core.errors.SensorFileError` naming the file for a bad file or a
-    missing sensor. Returns the new action.
-    """
-    recording = read_sensor_csv(csv_path, layout=package.layout)
-    frames = apply_mounts(recording.frames, package.layout, mounts)
+                     progress=None, mounts=None, poses=None, active=True):
+    """Read the sensor CSV ``csv_path`` (:func:`read_take_frames`) and bake it onto ``obj``
+    (see :func:`bake_frames`). Returns the new action."""
+    times, frames = read_take_frames(csv_path, package, mounts)
     retargeter = retargeter_for(obj, package, bone_map)
-    return bake_frames(obj, package, retargeter, recording.times, frames, action_name,
-                       start_frame, scene_fps, progress, poses)
+    return bake_frames(obj, package, retargeter, times, frames, action_name, start_frame,
+                       scene_fps, progress, poses, active)
 
 
-def bake_motion(obj, motion, action_name, start_frame, scene_fps):
+def bake_motion(obj, motion, action_name, start_frame, scene_fps, active=False):
     """Key the joint rotations of a core :class:`~mocap_core.motion.Motion` (e.g. a captured
     BVH take) onto ``obj``, an armature with a bone per joint of the motion's skeleton (as
-    :func:`~.rig.build_armature` makes), through the same retargeting as synthesized poses.
-
-    Key ``i`` lands on scene frame ``start_frame + i / motion.fps * scene_fps``. Returns the new
-    action (on its own NLA track of ``obj``).
-    """
+    :func:`~.rig.build_armature` makes), through the same retargeting as synthesized poses, on
+    whole scene frames from ``start_frame``. Returns the new action (on its own NLA track
+    unless ``active``)."""
     names = motion.skeleton.names
-    retargeter = Retargeter(motion.skeleton, names, BoneMap({j: j for j in names}),
-                            RigRest.from_object(obj))
-    rotations = quat.make_continuous(retargeter.local_rotations(
-        motion.rotations.reshape(motion.n_frames, -1)))
-    keys = start_frame + np.arange(motion.n_frames) / motion.fps * scene_fps
-    return keying.bake_rotations(obj, action_name, retargeter.bone_names, keys, rotations)
+    retargeter = Retargeter(motion.skeleton, names, BoneMap.identity(names), rig_rest(obj))
+    times = np.arange(motion.n_frames) / motion.fps
+    keys = take_keys(retargeter, times, motion.rotations.reshape(motion.n_frames, -1), None,
+                     start_frame, scene_fps)
+    return key_synthesized(obj, retargeter, keys, action_name, active)
+
+
+class BakeRun:
+    """One bake under way: the take ``take()`` gives (``(times (n,) s, frames (n, C) g)``,
+    made on the thread: a simulation, a file read), synthesized on a thread, to be keyed onto
+    the armature of ``rig`` (a :class:`~.rig.RigHandle`) with ``bone_map`` as
+    ``action_name``. ``label`` names the take in messages.
+
+    :attr:`fraction` and :attr:`finished` are read while it runs; :meth:`cancel` stops it
+    (nothing is keyed); :meth:`key` keys the finished take."""
+
+    def __init__(self, package, take, rig, bone_map, action_name, label):
+        self.package = package
+        self.rig = rig
+        self.bone_map = bone_map
+        self.action_name = action_name
+        self.label = label
+        self.synthesis = TakeSynthesis(package, take)
+
+    @property
+    def n_frames(self):
+        """The take's frames (0 until it is made)."""
+        return 0 if self.synthesis.times is None else len(self.synthesis.times)
+
+    @property
+    def fraction(self):
+        return self.synthesis.fraction
+
+    @property
+    def finished(self):
+        return self.synthesis.finished
+
+    @property
+    def error(self):
+        return self.synthesis.error
+
+    def start(self):
+        self.synthesis.start()
+        return self
+
+    def cancel(self):
+        self.synthesis.cancel()
+
+    def key(self, start_frame, scene_fps):
+        """Key the finished take onto the rig on whole scene frames from ``start_frame`` at
+        ``scene_fps``, as its active action -> ``(action, Keys)``; LiveEnded if the armature
+        is gone."""
+        obj = self.rig.require()
+        retargeter = retargeter_for(obj, self.package, self.bone_map)
+        keys = take_keys(retargeter, self.synthesis.times, self.synthesis.poses,
+                         self.synthesis.root_positions, start_frame, scene_fps)
+        return key_synthesized(obj, retargeter, keys, self.action_name), keys

@@ -14,8 +14,7 @@ import time
 
 import numpy as np
 
-from ..mocap_core.calibration import calibrate, guided_steps, step_at
-from ..mocap_core.errors import MocapError
+from ..mocap_core import MocapError, calibrate, guided_steps, step_at
 
 #: Errors that end a run with a message (a source that cannot be made or read, a recording
 #: without usable still phases) rather than a traceback.

@@ -1,18 +1,24 @@
-"""The 3D Viewport sidebar tab "Mocap": Model, Source (with Calibration and the Recommended
-Strapping, a collapsible part of it), Rig, Live, Bake."""
+"""The 3D Viewport sidebar tab "Mocap": Getting Started, Model (Training closed beneath it),
+Source (Calibration; the Strapping Guide closed beneath it), Rig (the Bone Map closed beneath
+it), Live, Bake.
+
+Drawing reads the settings and the runtime state only: no file is read or looked up while a
+panel draws (:mod:`.scene_setup` looks files up when they are chosen or a file is loaded).
+"""
 
 import textwrap
 
 import bpy
 
-from ..mocap_core import DEFAULT_METHOD, METHODS, SensorLayout
-from ..mocap_core.calibration import strapping_words
-from ..mocap_core.devices.sources import WiiSource
-from ..mocap_core.mounts import mounts_path
-from . import runtime
+from ..mocap_core import DEFAULT_METHOD, METHODS, SensorLayout, WiiSource, mounts_path, \
+    strapping_words
+from . import keying, runtime
 from .calibration import step_text
+from .operators.common import (calibrated_rows, missing_model, missing_rig, missing_source,
+                               source_key)
+from .operators.model import duration_text
+from .scene_setup import absolute, current_model
 from .training import none_toggle
-from .operators.common import absolute, row_mount, source_key
 
 #: Width of a character of the interface font at a UI scale of 1, px (for wrapping; generous,
 #: since the font is proportional).
@@ -32,15 +38,20 @@ NONE_TOGGLE_SHARE = 0.4
 #: Share of a calibration row taken by the sensor's name (the rest: its status, or the status
 #: goes on a line of its own when it is longer than that share holds).
 CALIBRATION_LABEL_SHARE = 0.6
+#: The strapping picture's size in the sidebar (``template_icon`` scale: 20 px a unit).
+STRAPPING_SCALE = 12.0
+#: A sidebar at least this wide (px at a UI scale of 1) shows the strapping picture beside
+#: its text; a narrower one above it.
+SIDE_BY_SIDE_PX = 520
 
 
-def line_chars(context):
-    """How many characters fit on a line of the context's region."""
+def line_chars(context, share=1.0):
+    """How many characters fit on a line of the context's region (``share`` of its width)."""
     region = getattr(context, "region", None)
     if region is None or region.width <= 1:
-        return DEFAULT_LINE_CHARS
+        return int(DEFAULT_LINE_CHARS * share)
     scale = context.preferences.system.ui_scale
-    return max(16, int((region.width - LINE_MARGIN_PX * scale) / (CHAR_WIDTH_PX * scale)))
+    return max(16, int((region.width * share - LINE_MARGIN_PX * scale) / (CHAR_WIDTH_PX * scale)))
 
 
 def wrapped_lines(text, width):
@@ -50,15 +61,15 @@ def wrapped_lines(text, width):
     for line in text.splitlines():
         indent = line[:len(line) - len(line.lstrip())]
         lines += textwrap.wrap(line.strip(), width=max(width, len(indent) + 8),
-                               initial_indent=indent, subsequent_indent=indent + "  ",
+                               initial_indent=indent, subsequent_indent=indent + ("  " if indent else ""),
                                break_on_hyphens=False)
     return lines
 
 
-def draw_lines(layout, context, text, icon='NONE'):
+def draw_lines(layout, context, text, icon='NONE', share=1.0):
     """``text`` as wrapped labels, the first one with ``icon``."""
     column = layout.column(align=True)
-    for index, line in enumerate(wrapped_lines(text, line_chars(context))):
+    for index, line in enumerate(wrapped_lines(text, line_chars(context, share))):
         column.label(text=line, icon=icon if index == 0 else ('BLANK1' if icon != 'NONE'
                                                                else 'NONE'))
 
@@ -72,7 +83,8 @@ def draw_problem(layout, context, text, icon='INFO'):
     box = layout.box()
     draw_lines(box, context, lines[0], icon)
     if len(lines) > 1:
-        box.operator("lowcost_mocap.copy_text", text="Copy Setup Steps", icon='COPYDOWN').text = text
+        box.operator("lowcost_mocap.copy_text", text="Copy Setup Steps",
+                     icon='COPYDOWN').text = text
 
 
 def draw_path(layout, data, name):
@@ -102,6 +114,71 @@ class MocapPanel:
     bl_category = "Mocap"
 
 
+# ---------------------------------------------------------------------- getting started
+
+def checklist(context):
+    """The Getting Started steps: ``[(done, title, detail), ...]`` of the scene as it is."""
+    scene_settings = context.scene.lowcost_mocap
+    source, rig = scene_settings.source, scene_settings.rig
+    package = current_model(scene_settings)
+    state = runtime.state
+    model_detail = missing_model(context) or (
+        f"{'pretrained ' if not scene_settings.model.filepath else ''}{package.method}")
+    source_names = {'SIMULATED': "Simulated", 'FILE': "Sensor File", 'WII': "Wii Remotes"}
+    source_detail = missing_source(context) or source_names[source.kind] + (
+        f", take {source.take}" if source.kind == 'SIMULATED' and source.take != 'FILE' else "")
+    mapped = sum(1 for item in rig.bone_map if item.bone)
+    rig_detail = missing_rig(context) or f"{rig.armature.name}, {mapped} bones mapped"
+    calibrated = calibrated_rows(source)
+    needs_calibration = not (source.kind == 'SIMULATED' and source.strapping == 'MODEL')
+    calibrate_detail = (f"{len(calibrated)} sensors calibrated" if calibrated else
+                        "Source panel: Calibrate" if needs_calibration else
+                        "optional: the simulated sensors sit as trained")
+    live_done = state.live is not None or state.live_ran
+    takes = keying.keyed_takes()
+    return [
+        (package is not None, "Model", model_detail),
+        (missing_source(context) is None, "Source", source_detail),
+        (missing_rig(context) is None, "Rig", rig_detail),
+        (bool(calibrated) or not needs_calibration, "Calibrate", calibrate_detail),
+        (live_done, "Live", "running" if state.live is not None else
+         ("done" if live_done else "Live panel: Start Live")),
+        (bool(takes), "Record or Bake", f"{len(takes)} take(s): {takes[-1].name}" if takes
+         else "Live panel: Record, or Bake panel: Bake"),
+    ]
+
+
+class VIEW3D_PT_mocap_start(MocapPanel, bpy.types.Panel):
+    """The first-run path: what is done, what comes next, and the demo in one click."""
+
+    bl_label = "Getting Started"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.operator("lowcost_mocap.try_demo", icon='PLAY')
+        column = layout.column(align=True)
+        for done, title, detail in checklist(context):
+            split = column.split(factor=0.45, align=True)
+            split.label(text=title, icon='CHECKBOX_HLT' if done else 'CHECKBOX_DEHLT')
+            split.label(text=detail)
+
+
+# ---------------------------------------------------------------------------- the model
+
+def draw_training_progress(layout, context):
+    """A training under way: its stage (and epoch), the progress bar, the elapsed time against
+    the expected one, Cancel."""
+    job = runtime.state.training
+    box = layout.box()
+    draw_lines(box, context, runtime.state.model_status, 'TIME')
+    done = runtime.state.training_progress
+    estimate = runtime.state.training_estimate_s
+    elapsed = duration_text(job.elapsed_s)
+    box.progress(factor=done, text=f"{done:.0%}, {elapsed}" + (
+        f" of about {duration_text(estimate)}" if estimate else ""))
+    box.operator("lowcost_mocap.train_cancel", icon='CANCEL')
+
+
 class VIEW3D_PT_mocap_model(MocapPanel, bpy.types.Panel):
     bl_label = "Model"
 
@@ -109,9 +186,37 @@ class VIEW3D_PT_mocap_model(MocapPanel, bpy.types.Panel):
         model = context.scene.lowcost_mocap.model
         layout = self.layout
         draw_path(layout, model, "filepath")
+        if not model.filepath:
+            layout.label(text="Empty: the pretrained model" if runtime.state.bundled_model
+                         else "No pretrained model here: train one", icon='INFO')
         layout.operator("lowcost_mocap.load_model", icon='FILE_REFRESH')
-        if runtime.state.model_status:
+        if runtime.state.training is not None:
+            draw_training_progress(layout, context)
+        elif runtime.state.model_status:
             draw_lines(layout, context, runtime.state.model_status)
+
+
+class VIEW3D_PT_mocap_training(MocapPanel, bpy.types.Panel):
+    bl_label = "Training"
+    bl_parent_id = "VIEW3D_PT_mocap_model"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    def draw(self, context):
+        model = context.scene.lowcost_mocap.model
+        layout = self.layout
+        box = layout.box()
+        box.label(text="Default Model", icon='ARMATURE_DATA')
+        draw_lines(box, context, f"{DEFAULT_METHOD} on the embedded CMU takes")
+        estimate = runtime.state.training_estimate_s
+        info = runtime.state.bundled_info or {}
+        if estimate is not None:
+            draw_lines(box, context, f"Takes about {duration_text(estimate)} on this computer")
+        elif info.get("stage_seconds"):
+            seconds = sum(info["stage_seconds"].values())
+            draw_lines(box, context, f"Took {duration_text(seconds)} on the build machine; "
+                       "Train Default Model says how long here before it starts")
+        draw_path(box, model, "default_output")
+        box.operator("lowcost_mocap.train_default_model", icon='PLAY')
         box = layout.box()
         box.label(text="Train", icon='MODIFIER')
         draw_path(box, model, "train_input")
@@ -122,15 +227,6 @@ class VIEW3D_PT_mocap_model(MocapPanel, bpy.types.Panel):
             draw_training_field(column, fields, option)
         box.prop(model, "seed")
         box.operator("lowcost_mocap.train_model", icon='PLAY')
-        box = layout.box()
-        box.label(text="Default Model", icon='ARMATURE_DATA')
-        draw_lines(box, context, f"{DEFAULT_METHOD} on the embedded CMU takes")
-        draw_path(box, model, "default_output")
-        box.operator("lowcost_mocap.train_default_model", icon='PLAY')
-        if runtime.state.training is not None:
-            done = runtime.state.training_progress
-            layout.progress(factor=done, text=f"Training {done:.0%}")
-            layout.operator("lowcost_mocap.train_cancel", icon='CANCEL')
 
 
 def draw_training_field(layout, fields, option):
@@ -147,6 +243,8 @@ def draw_training_field(layout, fields, option):
     number.prop(fields, option.name)
 
 
+# --------------------------------------------------------------------------- the source
+
 class VIEW3D_PT_mocap_source(MocapPanel, bpy.types.Panel):
     bl_label = "Source"
 
@@ -157,7 +255,9 @@ class VIEW3D_PT_mocap_source(MocapPanel, bpy.types.Panel):
         if source.kind == 'FILE':
             draw_path(layout, source, "sensor_file")
         elif source.kind == 'SIMULATED':
-            draw_path(layout, source, "bvh_file")
+            layout.prop(source, "take")
+            if source.take == 'FILE':
+                draw_path(layout, source, "bvh_file")
             layout.prop(source, "seed")
             layout.prop(source, "strapping")
             if source.strapping == 'LAYOUT':
@@ -165,7 +265,6 @@ class VIEW3D_PT_mocap_source(MocapPanel, bpy.types.Panel):
         else:
             draw_wii(layout, context, source)
         draw_calibration(layout, context, source)
-        draw_strapping(layout, context, context.scene.lowcost_mocap)
 
 
 def draw_calibration(layout, context, source):
@@ -180,7 +279,7 @@ def draw_calibration(layout, context, source):
         return
     if source.kind == 'FILE':
         draw_path(box, source, "calibration_file")
-    calibrated = [row for row in source.sensors if row_mount(source, row) is not None]
+    calibrated = calibrated_rows(source)
     buttons = box.row(align=True)
     buttons.operator("lowcost_mocap.calibrate", text="Recalibrate" if calibrated else "Calibrate",
                      icon='PLAY')
@@ -196,10 +295,10 @@ def draw_calibration(layout, context, source):
                                  f"ok, {row.mount_residual:.1f}°")
     else:
         draw_lines(box, context, "Not calibrated: the readings are used as if strapped as "
-                   "recommended (see Recommended Strapping)", 'INFO')
+                   "recommended (see the Strapping Guide)", 'INFO')
     if source.kind == 'FILE' and source.sensor_file:
         own = mounts_path(absolute(source.sensor_file))
-        if own.is_file():
+        if runtime.state.file_exists(str(own)):
             draw_lines(box, context, f"Live uses {own.name}, the sensor file's own mounts")
 
 
@@ -241,29 +340,53 @@ def draw_calibration_row(layout, context, name, ok, status):
     split.label(text=status)
 
 
-def draw_strapping(layout, context, scene_settings):
-    """The Recommended Strapping (the one the model is trained with) as a collapsible part of
-    the Source panel (its open state is the source settings' ``show_strapping``): per sensor,
-    the remote carrying it, the device and where and which way it is strapped."""
-    header, body = layout.panel_prop(scene_settings.source, "show_strapping")
-    header.label(text="Recommended Strapping", icon='ARMATURE_DATA')
-    if body is None:
-        return
-    draw_lines(body, context, "Straps about 4 cm wide. Nunchuk cables run over the elbow or "
-               "knee to their remote's port.")
-    package = runtime.state.loaded_model(absolute(scene_settings.model.filepath))
-    remotes = {row.name: row.remote for row in scene_settings.source.sensors}
-    for index, spec in enumerate((package.layout if package else SensorLayout.default()).sensors):
-        column = body.column(align=True)
-        column.label(text=f"{spec.name}: remote {remotes.get(spec.name, index // 2 + 1)}",
-                     icon='DOT')
-        words = strapping_words(spec.bone, spec.device)
-        if words is None:
-            column.label(text="as the model's layout says", icon='BLANK1')
-            continue
-        device, where, how = words
-        draw_lines(column, context, f"{device} on the {where}", 'BLANK1')
-        draw_lines(column, context, how, 'BLANK1')
+def strapping_icon():
+    """The icon id of the strapping picture (0 when it could not be loaded)."""
+    previews = runtime.state.previews
+    return previews["strapping"].icon_id if previews is not None and "strapping" in previews \
+        else 0
+
+
+class VIEW3D_PT_mocap_strapping(MocapPanel, bpy.types.Panel):
+    """The recommended strapping (the one the model is trained with): the picture, and per
+    sensor its number in the picture, the remote carrying it, the device and where and which
+    way it is strapped."""
+
+    bl_label = "Strapping Guide"
+    bl_parent_id = "VIEW3D_PT_mocap_source"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    def draw(self, context):
+        scene_settings = context.scene.lowcost_mocap
+        layout = self.layout
+        region = getattr(context, "region", None)
+        wide = region is not None and region.width >= SIDE_BY_SIDE_PX * \
+            context.preferences.system.ui_scale
+        if wide:
+            split = layout.split(factor=0.45)
+            picture, text = split.column(), split.column()
+        else:
+            picture = text = layout.column()
+        icon = strapping_icon()
+        if icon:
+            picture.template_icon(icon_value=icon, scale=STRAPPING_SCALE)
+        share = 0.55 if wide else 1.0
+        draw_lines(text, context, "Straps about 4 cm wide. Nunchuk cables run over the elbow "
+                   "or knee to their remote's port. The numbers are the picture's.", share=share)
+        package = current_model(scene_settings)
+        remotes = {row.name: row.remote for row in scene_settings.source.sensors}
+        sensors = (package.layout if package else SensorLayout.default()).sensors
+        for index, spec in enumerate(sensors):
+            column = text.column(align=True)
+            column.label(text=f"{index + 1}. {spec.name}: remote "
+                              f"{remotes.get(spec.name, index // 2 + 1)}")
+            words = strapping_words(spec.bone, spec.device)
+            if words is None:
+                column.label(text="as the model's layout says", icon='BLANK1')
+                continue
+            device, where, how = words
+            draw_lines(column, context, f"{device} on the {where}", 'BLANK1', share)
+            draw_lines(column, context, how, 'BLANK1', share)
 
 
 def draw_wii(layout, context, source):
@@ -284,7 +407,7 @@ def draw_wii(layout, context, source):
     row.operator("lowcost_mocap.assignment_load", text="Load", icon='FILEBROWSER')
     row.operator("lowcost_mocap.assignment_save", text="Save", icon='FILE_TICK')
     if not len(source.sensors):
-        layout.label(text="Load a model to assign its sensors", icon='INFO')
+        layout.label(text="Scan to list the model's sensors", icon='INFO')
     players = runtime.state.scanned_players()
     status = runtime.state.sensor_status if live_source is not None else None
     for sensor in source.sensors:
@@ -339,6 +462,8 @@ def draw_sensor(layout, sensor, players, status):
         column.label(text=detail, icon='BLANK1')
 
 
+# ------------------------------------------------------------------------------ the rig
+
 class VIEW3D_PT_mocap_rig(MocapPanel, bpy.types.Panel):
     bl_label = "Rig"
 
@@ -349,6 +474,19 @@ class VIEW3D_PT_mocap_rig(MocapPanel, bpy.types.Panel):
         column = layout.column(align=True)
         column.operator("lowcost_mocap.create_armature", icon='ARMATURE_DATA')
         column.operator("lowcost_mocap.bone_map_auto", icon='AUTO')
+        mapped = sum(1 for item in rig.bone_map if item.bone)
+        if len(rig.bone_map):
+            layout.label(text=f"{mapped} of {len(rig.bone_map)} joints mapped (Bone Map)")
+
+
+class VIEW3D_PT_mocap_bone_map(MocapPanel, bpy.types.Panel):
+    bl_label = "Bone Map"
+    bl_parent_id = "VIEW3D_PT_mocap_rig"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    def draw(self, context):
+        rig = context.scene.lowcost_mocap.rig
+        layout = self.layout
         row = layout.row(align=True)
         row.operator("lowcost_mocap.bone_map_load", text="Load Map", icon='FILEBROWSER')
         row.operator("lowcost_mocap.bone_map_save", text="Save Map", icon='FILE_TICK')
@@ -362,6 +500,8 @@ class VIEW3D_PT_mocap_rig(MocapPanel, bpy.types.Panel):
             else:
                 split.prop(item, "bone", text="")
 
+
+# ----------------------------------------------------------------------------- live
 
 class VIEW3D_PT_mocap_live(MocapPanel, bpy.types.Panel):
     bl_label = "Live"
@@ -385,7 +525,7 @@ class VIEW3D_PT_mocap_live(MocapPanel, bpy.types.Panel):
             box = layout.box()
             if not getattr(session.source, "ready", True):
                 box.label(text="Preparing the source...", icon='TIME')
-            draw_stats(box, session.stats)
+            draw_stats(box, session.stats, recording=session.recorder is not None)
             draw_mounting(box, context, session.mounting)
         draw_path(layout, live, "take_dir")
         recorder = None if session is None else session.recorder
@@ -406,16 +546,29 @@ def draw_mounting(layout, context, mounting):
     draw_lines(layout, context, "Mounts: " + (origin or "none (used as strapped)"))
 
 
-def draw_stats(layout, stats):
-    """The live figures under their own labels: achieved frame rate, tick time, frames."""
+def draw_stats(layout, stats, recording=False):
+    """The live figures, each saying what it measures: how often the rig was shown a new pose
+    (the viewport's redraw rate when it redraws slower than the sensors' 60 frames a second),
+    how long a tick took, and what became of the sensor frames (the ones between two redraws
+    are not shown, yet a recording keeps every one)."""
     column = layout.column(align=True)
     rate = stats.rate_hz
-    column.label(text="Frame rate: " + ("measuring..." if rate is None else f"{rate:.1f} fps"))
+    column.label(text="Shown: " + ("measuring..." if rate is None else
+                                   f"{rate:.1f} poses/s"))
+    column.label(text="(how often the viewport redraws here)", icon='BLANK1')
     tick = stats.tick_ms
-    column.label(text="Tick time: " + ("-" if tick is None
-                                       else f"{tick:.2f} ms (max {stats.tick_max_ms:.1f})"))
-    column.label(text=f"Frames: {stats.frames_shown} shown, {stats.frames_skipped} skipped")
+    column.label(text="Tick: " + ("-" if tick is None
+                                  else f"{tick:.2f} ms (max {stats.tick_max_ms:.1f})"))
+    column.label(text=f"Sensor frames: {stats.frames_seen}")
+    column.label(text=f"{stats.frames_shown} shown, {stats.frames_skipped} between redraws",
+                 icon='BLANK1')
+    if stats.frames_waiting:
+        column.label(text=f"{stats.frames_waiting} waiting for every sensor", icon='BLANK1')
+    if recording or stats.frames_skipped:
+        column.label(text="A recording keeps every frame", icon='BLANK1')
 
+
+# ----------------------------------------------------------------------------- bake
 
 class VIEW3D_PT_mocap_bake(MocapPanel, bpy.types.Panel):
     bl_label = "Bake"
@@ -423,15 +576,31 @@ class VIEW3D_PT_mocap_bake(MocapPanel, bpy.types.Panel):
     def draw(self, context):
         bake = context.scene.lowcost_mocap.bake
         layout = self.layout
-        draw_path(layout, bake, "sensor_file")
-        draw_path(layout, bake, "mounts_file")
-        if not bake.mounts_file and bake.sensor_file:
-            own = mounts_path(absolute(bake.sensor_file))
-            draw_lines(layout, context, f"Mounts: {own.name}, the take's own" if own.is_file()
-                       else "Mounts: none beside the take (used as strapped)")
+        layout.prop(bake, "input")
+        if bake.input == 'FILE':
+            draw_path(layout, bake, "sensor_file")
+            draw_path(layout, bake, "mounts_file")
+            if not bake.mounts_file and bake.sensor_file:
+                own = mounts_path(absolute(bake.sensor_file))
+                exists = runtime.state.file_exists(str(own))
+                draw_lines(layout, context, f"Mounts: {own.name}, the take's own" if exists
+                           else "Mounts: none beside the take (used as strapped)")
         layout.prop(bake, "action_name")
-        layout.operator("lowcost_mocap.bake", icon='ACTION')
+        layout.prop(bake, "timing")
+        layout.prop(bake, "set_range")
+        run = runtime.state.bake
+        if run is None:
+            layout.operator("lowcost_mocap.bake", icon='ACTION')
+            if runtime.state.bake_status:
+                draw_lines(layout, context, runtime.state.bake_status)
+            return
+        box = layout.box()
+        frames = f"{run.n_frames} frames" if run.n_frames else "making the take..."
+        box.progress(factor=run.fraction, text=f"Baking {run.label}: {run.fraction:.0%}")
+        box.label(text=f"{frames}; Esc cancels")
+        box.operator("lowcost_mocap.bake_cancel", icon='CANCEL')
 
 
-CLASSES = (VIEW3D_PT_mocap_model, VIEW3D_PT_mocap_source, VIEW3D_PT_mocap_rig,
-           VIEW3D_PT_mocap_live, VIEW3D_PT_mocap_bake)
+CLASSES = (VIEW3D_PT_mocap_start, VIEW3D_PT_mocap_model, VIEW3D_PT_mocap_training,
+           VIEW3D_PT_mocap_source, VIEW3D_PT_mocap_strapping, VIEW3D_PT_mocap_rig,
+           VIEW3D_PT_mocap_bone_map, VIEW3D_PT_mocap_live, VIEW3D_PT_mocap_bake)

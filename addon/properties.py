@@ -1,18 +1,20 @@
 """The add-on's settings: one PropertyGroup per concern, gathered on ``Scene.lowcost_mocap``.
 
-Model (load / train), source (Wii Remotes, sensor file, simulated BVH take), rig and bone map,
+Model (load / train), source (simulated BVH take, sensor file, Wii Remotes), rig and bone map,
 live and recording, bake. Settings only, what the user sets (and the calibration the sensor rows
 keep): the loaded model, training and its progress, the Wii Remote scan and what it found, the
 sensors' live status, the live session and device threads are runtime state kept by
-:mod:`.runtime`, never saved in the .blend.
+:mod:`.runtime`, never saved in the .blend. A setting whose change has consequences (a model
+file to load, a rig whose bone map to fill, a file whose mounts the panels mention) calls
+:mod:`.scene_setup` from its update callback.
 """
 
 import bpy
 from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty,
                        FloatVectorProperty, IntProperty, PointerProperty, StringProperty)
 
-from ..mocap_core import DEFAULT_METHOD, METHODS
-from . import runtime
+from ..mocap_core import DEFAULT_METHOD, METHODS, cmu_index
+from . import runtime, scene_setup
 from .training import none_toggle
 
 
@@ -67,8 +69,10 @@ class MocapModelSettings(bpy.types.PropertyGroup):
     """The model file, and what to train a new one from (each method's own parameters in
     ``train_params``)."""
 
-    filepath: StringProperty(name="Model File", subtype='FILE_PATH',
-                             description="Model file (.npz) written by 'mocap train' or Train")
+    filepath: StringProperty(
+        name="Model File", subtype='FILE_PATH', update=scene_setup.model_file_changed,
+        description="Model file (.npz) written by 'mocap train' or Train (empty: the "
+                    "pretrained model that comes with the add-on)")
     train_input: StringProperty(
         name="Training Data", subtype='FILE_PATH',
         description="A database file (.npz) or a folder of BVH takes to train from")
@@ -123,18 +127,32 @@ STRAPPING_ITEMS = [
 ]
 
 
+#: The take a new scene's Simulated source plays: a long walk (39 s) of the embedded takes.
+DEMO_TAKE = "03_04"
+#: The Simulated source's takes: a BVH file of the user's, or one of the embedded CMU takes
+#: (static, as METHOD_ITEMS).
+TAKE_ITEMS = [('FILE', "BVH File", "A BVH take of your own (the field below)")] + [
+    (info.clip_id, f"{info.clip_id} {info.description}"[:48],
+     f"Embedded CMU take {info.clip_id}: {info.description} ({info.frames / 120:.0f} s)")
+    for info in sorted(cmu_index(), key=lambda info: info.clip_id)]
+
+
 class MocapSourceSettings(bpy.types.PropertyGroup):
     """Where the sensor frames come from."""
 
-    kind: EnumProperty(name="Source", default='FILE', items=[
-        ('WII', "Wii Remotes", "Four Wii Remotes with Nunchuks over Bluetooth"),
+    kind: EnumProperty(name="Source", default='SIMULATED', update=scene_setup.source_changed,
+                       items=[
+        ('SIMULATED', "Simulated", "Simulated sensors of a BVH take: no hardware needed"),
         ('FILE', "Sensor File", "Replay a recorded sensor CSV"),
-        ('SIMULATED', "Simulated", "Simulated sensors of a BVH take"),
+        ('WII', "Wii Remotes", "Four Wii Remotes with Nunchuks over Bluetooth"),
     ])
     sensor_file: StringProperty(name="Sensor File", subtype='FILE_PATH',
+                                update=scene_setup.sensor_file_changed,
                                 description="Sensor CSV to replay")
+    take: EnumProperty(name="Take", items=TAKE_ITEMS, default=DEMO_TAKE,
+                       description="The take whose sensors are simulated")
     bvh_file: StringProperty(name="BVH Take", subtype='FILE_PATH',
-                             description="BVH take whose sensors are simulated")
+                             description="BVH take whose sensors are simulated (Take: BVH File)")
     seed: IntProperty(name="Seed", default=0, min=0, description="Seed of the simulation")
     strapping: EnumProperty(name="Strapping", default='MODEL', items=STRAPPING_ITEMS,
                             description="How the simulated sensors are strapped on (Calibrate "
@@ -146,8 +164,6 @@ class MocapSourceSettings(bpy.types.PropertyGroup):
         name="Calibration Recording", subtype='FILE_PATH',
         description="Sensor CSV of the calibration routine, recorded with the straps of the "
                     "replayed files (Calibrate reads it at once)")
-    show_strapping: BoolProperty(name="Show Recommended Strapping", default=False,
-                                 description="Show where and which way to strap each sensor on")
     sensors: CollectionProperty(type=MocapSensorRow)
     assignment_path: StringProperty(name="Assignment", subtype='FILE_PATH',
                                     description="Sensor assignment file (.json)")
@@ -167,7 +183,9 @@ class MocapRigSettings(bpy.types.PropertyGroup):
     """The driven armature and the bone map from the model's joints to its bones."""
 
     armature: PointerProperty(name="Armature", type=bpy.types.Object, poll=_is_armature,
-                              description="Armature driven and baked onto")
+                              update=scene_setup.armature_changed,
+                              description="Armature driven and baked onto (its bone map is "
+                                          "filled from its bone names when chosen)")
     bone_map: CollectionProperty(type=MocapBoneMapItem)
     bone_map_index: IntProperty(default=0)
     preset_path: StringProperty(name="Preset", subtype='FILE_PATH',
@@ -186,9 +204,15 @@ class MocapLiveSettings(bpy.types.PropertyGroup):
 
 
 class MocapBakeSettings(bpy.types.PropertyGroup):
-    """Baking a sensor file straight into an action."""
+    """Baking a take straight into an action."""
 
+    input: EnumProperty(name="Bake", default='SOURCE', items=[
+        ('SOURCE', "Source Take", "The Source panel's take: its simulated take or sensor file"),
+        ('FILE', "Sensor File", "A sensor CSV of its own (the field below), e.g. a recorded "
+                                "take"),
+    ], description="What is baked")
     sensor_file: StringProperty(name="Sensor File", subtype='FILE_PATH',
+                                update=scene_setup.sensor_file_changed,
                                 description="Sensor CSV to bake")
     mounts_file: StringProperty(
         name="Mounts", subtype='FILE_PATH',
@@ -196,6 +220,14 @@ class MocapBakeSettings(bpy.types.PropertyGroup):
                     "beside it, if there is one)")
     action_name: StringProperty(name="Action", default="Mocap",
                                 description="Name of the new action")
+    timing: EnumProperty(name="Keys", default='SCENE', items=[
+        ('SCENE', "Scene Rate", "Keep the scene's frame rate: the take is resampled to a key "
+                                "on every scene frame"),
+        ('TAKE', "Take Rate", "Set the scene's frame rate to the take's (60 fps): a key on "
+                              "every sensor frame"),
+    ], description="Keys on whole scene frames, at the scene's rate or the take's")
+    set_range: BoolProperty(name="Set Frame Range", default=True,
+                            description="Set the scene's start and end frames to the take's")
 
 
 class MocapSettings(bpy.types.PropertyGroup):

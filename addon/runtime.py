@@ -1,71 +1,68 @@
 """Runtime state, never saved in the .blend: loaded models, the live session, the training job
-and its progress, the Wii Remote scan and what it found, the sensors' live status, the model
-operations' messages. The panels draw it; what the user sets stays in :mod:`.properties`. One
-module-level :data:`state`; :meth:`RuntimeState.shutdown` ends everything (unregister).
+and its progress, the bake under way, the Wii Remote scan and what it found, the sensors' live
+status, the model operations' messages, and what the panels show without reading a file. The
+panels draw it; what the user sets stays in :mod:`.properties`. One module-level
+:data:`state`; :meth:`RuntimeState.shutdown` ends everything (unregister).
 """
 
+import json
 import os
-from dataclasses import dataclass
+from pathlib import Path
 
 from ..mocap_core import load_model
 
-
-class EndedRun:
-    """How the last live session ended, for the Live panel: ``message`` (why, and what became
-    of its take), its final :class:`~.live.LiveStats`, ``ended`` (a replay ran to its end),
-    ``error`` (it was stopped by a problem: a deleted rig, a failed tick, a file load) and
-    ``mounting`` (the :class:`~.live.Mounting` its readings were turned with)."""
-
-    def __init__(self, message, stats, ended=False, error=False, mounting=None):
-        self.message = message
-        self.stats = stats
-        self.ended = ended
-        self.error = error
-        self.mounting = mounting
-
-
-@dataclass
-class ScannedRemote:
-    """One Wii Remote the last Scan found: ``serial`` ("" if it gave none), its HID ``path``,
-    the ``player`` number (LED) it was given (0 if it was not opened), its ``extension`` (none,
-    nunchuk, unknown, failed or initialising), ``battery`` (fraction of full, None when
-    unknown), ``battery_low`` and ``connected``."""
-
-    serial: str
-    path: str
-    player: int = 0
-    extension: str = ""
-    battery: float = None
-    battery_low: bool = False
-    connected: bool = False
+#: The extension's folder (the repository in a checkout): the package of ``addon/``.
+PACKAGE_ROOT = Path(__file__).resolve().parents[1]
+#: The pretrained default model the extension ships (``scripts/build_extension.py`` trains it;
+#: absent in a checkout until built) and what the build recorded of it.
+BUNDLED_MODEL = PACKAGE_ROOT / "models" / "default_model.npz"
+BUNDLED_INFO = PACKAGE_ROOT / "models" / "default_model.json"
+#: The strapping picture (``scripts/draw_strapping.py``).
+STRAPPING_IMAGE = Path(__file__).resolve().parent / "images" / "strapping.png"
 
 
 class RuntimeState:
-    """``live``: the running :class:`~.live.LiveSession` or None; ``ended``: the
-    :class:`EndedRun` of the last session, or None; ``training``: the running
-    :class:`~.training.TrainingJob` or None, ``training_progress`` its fraction done (0..1);
-    ``model_status``: what the last model operation did (load, training, its failure);
-    ``scan``: the running Wii Remote scan (:class:`~.operators.devices.RemoteScan`) or None
-    (:attr:`scanning`), ``remotes``: the :class:`ScannedRemote` list of the last Scan (None
-    before the first), ``scan_message``: what it has to tell (setup hints, errors);
-    ``sensor_status``: ``{sensor name: SensorStatus}`` of the live source as last polled;
-    ``calibration``: the last :class:`~.calibration.CalibrationRun` (under way, or finished
-    with its report) or None; ``status_shown_at``: monotonic time the sensor status was last
-    refreshed; loaded model packages are cached by path and modification time. None of it is
-    saved in the .blend."""
+    """``live``: the running :class:`~mocap_core.live.session.LiveSession` or None;
+    ``ended``: the :class:`~mocap_core.live.session.EndedRun` of the last session, or None;
+    ``live_ran``: a session showed a frame since the file was opened (the Getting Started
+    list); ``training``: the running :class:`~.training.TrainingJob` or None,
+    ``training_progress`` its fraction done (0..1), ``training_estimate_s`` the expected
+    duration of Train Default Model on this machine (None until measured); ``model_status``:
+    what the last model operation did (load, training, its failure); ``bake``: the
+    :class:`~.bake.BakeRun` under way or None, ``bake_status`` what the last one did;
+    ``scan``: the running :class:`~mocap_core.devices.scan.RemoteScan` or None
+    (:attr:`scanning`), ``remotes``: the :class:`~mocap_core.devices.scan.ScannedRemote` list
+    of the last Scan (None before the first), ``scan_message``: what it has to tell (setup
+    hints, errors); ``sensor_status``: ``{sensor name: SensorStatus}`` of the live source as
+    last polled; ``calibration``: the last :class:`~.calibration.CalibrationRun` (under way,
+    or finished with its report) or None; ``status_shown_at``: monotonic time the sensor status
+    was last refreshed; ``files``: ``{path: exists}`` of the files the panels mention (checked
+    when a path is set or a file loaded, never while drawing); ``previews``: the add-on's
+    ``bpy.utils.previews`` collection (the strapping picture); ``bundled_model``: the path of
+    the pretrained model the extension ships (None: none), ``bundled_info`` what its build
+    recorded (:meth:`find_bundled_model`, at register). Loaded model packages are
+    cached by path and modification time. None of it is saved in the .blend."""
 
     def __init__(self):
         self.live = None
         self.ended = None
+        self.live_ran = False
         self.training = None
         self.training_progress = 0.0
+        self.training_estimate_s = None
         self.model_status = ""
+        self.bake = None
+        self.bake_status = ""
         self.scan = None
         self.remotes = None
         self.scan_message = ""
         self.sensor_status = {}
         self.calibration = None
         self.status_shown_at = 0.0
+        self.files = {}
+        self.previews = None
+        self.bundled_model = None
+        self.bundled_info = None
         self._models = {}
 
     @property
@@ -92,9 +89,27 @@ class RuntimeState:
 
     def loaded_model(self, path):
         """The package of ``path`` if it is loaded already, else None (never reads a file:
-        for drawing)."""
+        for drawing and polls)."""
         cached = self._models.get(os.path.abspath(path)) if path else None
         return None if cached is None else cached[1]
+
+    def find_bundled_model(self):
+        """Look for the extension's pretrained model (once, at register; a checkout has none
+        until ``scripts/build_extension.py`` built one)."""
+        self.bundled_model = str(BUNDLED_MODEL) if BUNDLED_MODEL.is_file() else None
+        try:
+            self.bundled_info = json.loads(BUNDLED_INFO.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            self.bundled_info = None
+
+    def file_exists(self, path):
+        """Whether ``path`` existed when last checked (:meth:`check_file`); None if never."""
+        return self.files.get(os.path.abspath(path)) if path else None
+
+    def check_file(self, path):
+        """Look whether ``path`` is a file now and remember it for :meth:`file_exists`."""
+        if path:
+            self.files[os.path.abspath(path)] = os.path.isfile(path)
 
     def cancel_calibration(self):
         """Stop a calibration under way and forget the last one's report."""
@@ -111,21 +126,40 @@ class RuntimeState:
             self.training_progress = 0.0
             self.model_status = reason
 
+    def cancel_bake(self, reason="bake cancelled"):
+        """Stop a bake under way (nothing is keyed) and say ``reason`` in the Bake panel."""
+        if self.bake is not None:
+            self.bake.cancel()
+            self.bake = None
+            self.bake_status = reason
+
+    def clear_messages(self):
+        """Forget what the panels say about the file that was open: the last live session,
+        calibration report, bake and model messages, the files checked (a file was loaded)."""
+        self.ended = None
+        self.live_ran = False
+        self.model_status = ""
+        self.bake_status = ""
+        self.sensor_status = {}
+        self.files.clear()
+        if self.calibration is not None and self.calibration.finished:
+            self.calibration = None
+
     def shutdown(self):
-        """Stop a running scan, training and calibration, forget the last run, the scan's
-        findings, the sensors' status, the messages and loaded models (the live session is
-        ended first by ``operators.live.end_live``)."""
+        """Stop a running scan, training, bake and calibration, forget the last run, the
+        scan's findings, the sensors' status, the messages and loaded models (the live session
+        is ended first by ``operators.live.end_live``)."""
         self.cancel_training()
+        self.cancel_bake()
         if self.scan is not None:
             self.scan.stop()
             self.scan = None
         self.cancel_calibration()
-        self.ended = None
+        self.clear_messages()
         self.remotes = None
         self.scan_message = ""
-        self.sensor_status = {}
-        self.model_status = ""
         self.status_shown_at = 0.0
+        self.training_estimate_s = None
         self._models.clear()
 
 

@@ -9,6 +9,7 @@ tells each take it reads, so the progress moves per take, not only per stage.
 """
 
 import os
+import time
 from pathlib import Path
 
 from ..mocap_core import METHODS
@@ -70,6 +71,17 @@ class TrainingJob(TrainingProcess):
             raise ValueError("no training data given")
         super().__init__(TrainingSpec(inputs=inputs, method=method, output=str(Path(output_path)),
                                       params=dict(params), seed=int(seed)))
+        self.started_at = None
+
+    def start(self):
+        """Start the child (see TrainingProcess) and its clock."""
+        self.started_at = time.monotonic()
+        super().start()
+
+    @property
+    def elapsed_s(self):
+        """Seconds since :meth:`start` (0 before)."""
+        return 0.0 if self.started_at is None else time.monotonic() - self.started_at
 
     @property
     def output_path(self):

@@ -15,7 +15,15 @@ The public API (what scripts and the Blender add-on use; everything else is inte
 - evaluation: :func:`load_split`, :func:`split_take_paths`, :func:`load_test_takes`,
   :func:`simulation_seeds`, :func:`evaluate_packages`, :func:`format_comparison`,
   :func:`markdown_table`;
-- errors: :class:`MocapError` (every error of bad input is one).
+- errors: :class:`MocapError` (every error of bad input is one);
+- retargeting onto a rig: :class:`BoneMap`, :class:`RigRest`, :class:`Retargeter`,
+  :func:`armature_bones`, :func:`resample_keys` (keys on whole scene frames);
+- the live path: :class:`LiveSession`, :class:`TakeRecorder`, :class:`BackgroundSource`,
+  :class:`LiveStats`, :class:`PoseSynthesis`, :class:`TakeSynthesis` (a take on a thread);
+- devices and mounts: the sources (:class:`WiiSource`, :class:`ReplaySource`,
+  :class:`SimulatedSource`), :class:`SensorAssignment`, :class:`RemoteScan`,
+  :class:`Mounts`, :class:`Mounting`, :func:`take_mounts`, :func:`apply_mounts`;
+- training time: :func:`speed_probe`, :func:`expected_seconds`.
 
 Importing the package imports nothing (each name is loaded on first use), and every name above
 needs numpy only to import, so ``import mocap_core`` stays light inside Blender.
@@ -44,6 +52,29 @@ _EXPORTS = {
     "evaluate_packages": ".evaluation.runner", "simulation_seeds": ".evaluation.runner",
     "format_comparison": ".evaluation.reports", "markdown_table": ".evaluation.reports",
     "MocapError": ".errors",
+    # the add-on's shell: retargeting, the live path, devices, mounts, the bake's synthesis
+    "BoneMap": ".retarget", "BoneMapError": ".retarget", "RigRest": ".retarget",
+    "Retargeter": ".retarget", "armature_bones": ".retarget", "core_to_blender": ".retarget",
+    "resample_keys": ".retarget", "Keys": ".retarget",
+    "LiveSession": ".live.session", "LiveEnded": ".live.session", "EndedRun": ".live.session",
+    "LiveStats": ".live.stats", "TakeRecorder": ".live.recorder",
+    "RecordedTake": ".live.recorder", "BackgroundSource": ".live.background",
+    "PoseSynthesis": ".host_synthesis", "synthesis_of": ".host_synthesis",
+    "TakeSynthesis": ".host_synthesis",
+    "SensorSource": ".devices.sources", "SensorStatus": ".devices.sources",
+    "WiiSource": ".devices.sources", "ReplaySource": ".devices.sources",
+    "SimulatedSource": ".devices.sources",
+    "SensorAssignment": ".devices.assignment", "AssignmentEntry": ".devices.assignment",
+    "RemoteScan": ".devices.scan", "ScannedRemote": ".devices.scan",
+    "scanned_remotes": ".devices.scan", "live_remotes": ".devices.scan",
+    "Mount": ".mounts", "Mounts": ".mounts", "Mounting": ".mounts",
+    "NO_MOUNTING": ".mounts", "take_mounts": ".mounts", "mounts_path": ".mounts",
+    "apply_mounts": ".mounts",
+    "cmu_index": ".data",
+    "calibrate": ".calibration", "guided_steps": ".calibration", "step_at": ".calibration",
+    "guided_routine": ".calibration", "routine_motion": ".calibration",
+    "turned_about_limbs": ".calibration", "strapping_words": ".calibration",
+    "speed_probe": ".training_estimate", "expected_seconds": ".training_estimate",
 }  # fmt: skip
 
 __all__ = sorted(_EXPORTS)

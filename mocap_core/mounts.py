@@ -232,3 +232,23 @@ def apply_mounts(frames, layout, mounts):
     vectors = frames.reshape(frames.shape[:-1] + (len(layout.sensors), 3))
     corrected = quat.rotate(mount_corrections(layout, mounts), vectors.astype(np.float64))
     return corrected.reshape(frames.shape).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class Mounting:
+    """How a live session's readings are turned into the model's mounting before synthesis:
+    ``layout`` (the model's), ``mounts`` (:class:`Mounts`, or None: the readings are used as
+    they come), ``origin`` (where the mounts come from, for the panel: "the calibration", a
+    file's name, or "" for none)."""
+
+    layout: object
+    mounts: object = None
+    origin: str = ""
+
+    def apply(self, values):
+        """``values (..., 3S)`` g of the sensors as strapped -> as the model's (float32)."""
+        return apply_mounts(values, self.layout, self.mounts)
+
+
+#: Readings used as they come.
+NO_MOUNTING = Mounting(None)

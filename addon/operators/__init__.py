@@ -1,6 +1,6 @@
-"""The add-on's operators (``mocap.*``), one module per concern."""
+"""The add-on's operators (``lowcost_mocap.*``), one module per concern."""
 
-from . import bake, calibration, devices, live, model, rig
+from . import bake, calibration, devices, live, model, rig, start
 
-CLASSES = (*model.CLASSES, *devices.CLASSES, *calibration.CLASSES, *rig.CLASSES, *live.CLASSES,
-           *bake.CLASSES)
+CLASSES = (*start.CLASSES, *model.CLASSES, *devices.CLASSES, *calibration.CLASSES,
+           *rig.CLASSES, *live.CLASSES, *bake.CLASSES)

@@ -1,15 +1,16 @@
-"""What the operators share: the settings, the loaded model, the bone map, the source."""
+"""What the operators share: the settings, the loaded model, the bone map, the source, and what
+each button needs before it can run (its poll and the tooltip saying what is missing)."""
 
 import functools
 import os
-from pathlib import Path
 
 import bpy
 
-from ...mocap_core.errors import MocapError
-from ...mocap_core.mounts import Mount, Mounts
+from ...mocap_core import (BackgroundSource, BoneMap, MocapError, Mount, Mounting, Mounts,
+                           ReplaySource, SensorAssignment, SensorLayout, SimulatedSource,
+                           WiiSource, default_takes, take_mounts, turned_about_limbs)
 from .. import runtime
-from ..rig import BoneMap
+from ..scene_setup import absolute, current_model, load_scene_model
 
 
 class UserError(MocapError):
@@ -40,17 +41,13 @@ def settings(context):
     return context.scene.lowcost_mocap
 
 
-def absolute(path):
-    """``path`` with Blender's ``//`` (relative to the .blend) resolved."""
-    return Path(bpy.path.abspath(path)) if path else Path()
-
-
 def model_package(context):
-    """The ModelPackage of the model file setting; UserError if none is set."""
-    path = settings(context).model.filepath
-    if not path:
-        raise UserError("choose a model file first (Model panel)")
-    return runtime.state.model(str(absolute(path)))
+    """The scene's model package (its Model File, else the pretrained one), read if need be;
+    UserError if there is none."""
+    try:
+        return load_scene_model(settings(context))
+    except MocapError as error:
+        raise UserError(str(error)) from None
 
 
 def armature(context):
@@ -62,7 +59,7 @@ def armature(context):
 
 
 def bone_map(context):
-    """The bone map of the Rig panel as a :class:`~..rig.BoneMap`; UserError if empty."""
+    """The bone map of the Rig panel as a BoneMap; UserError if empty."""
     return scene_bone_map(context.scene)
 
 
@@ -73,15 +70,6 @@ def scene_bone_map(scene):
     if not len(result):
         raise UserError("the bone map is empty: fill it in (Rig panel, Auto-Fill)")
     return result
-
-
-def show_bone_map(rig_settings, bone_map, joint_names):
-    """Replace the Rig panel's rows by ``joint_names`` with their bones from ``bone_map``."""
-    rig_settings.bone_map.clear()
-    for joint in joint_names:
-        item = rig_settings.bone_map.add()
-        item.name = joint
-        item.bone = bone_map.mapping.get(joint, "")
 
 
 def scene_fps(scene):
@@ -108,10 +96,11 @@ def take_folder(live_settings):
     return folder
 
 
-def redraw_sidebar(context, sidebar_only=False):
+def redraw_sidebar(context=None, sidebar_only=False):
     """Ask every 3D Viewport to redraw (the panels show live figures); ``sidebar_only``: only
     their sidebars (the scene did not change; a viewport drawn in software costs much more)."""
-    for window in context.window_manager.windows:
+    window_manager = (context or bpy.context).window_manager
+    for window in window_manager.windows:
         for area in window.screen.areas:
             if area.type != 'VIEW_3D':
                 continue
@@ -123,24 +112,31 @@ def redraw_sidebar(context, sidebar_only=False):
                     region.tag_redraw()
 
 
-def open_source(source_settings, package):
-    """A new (not started) SensorSource for the Source panel's choice, in the model's layout.
+def push_undo(message):
+    """An undo step named ``message`` for a change made outside an operator's own step (from a
+    timer or a modal operator's event): Ctrl+Z then undoes it alone, never past it. Does
+    nothing without a window (background mode)."""
+    window_manager = bpy.context.window_manager
+    if window_manager is None or not window_manager.windows:
+        return
+    window = window_manager.windows[0]
+    with bpy.context.temp_override(window=window, screen=window.screen):
+        if bpy.ops.ed.undo_push.poll():
+            bpy.ops.ed.undo_push(message=message)
 
-    A simulated take is simulated on a thread once Live starts (about a second for a long take),
-    so the interface never waits for it."""
-    from ...mocap_core.devices.sources import ReplaySource, SimulatedSource, WiiSource
-    from ..live import BackgroundSource
 
-    if source_settings.kind == 'FILE':
-        path = existing_file(source_settings.sensor_file, "sensor file")
-        return ReplaySource(str(path), layout=package.layout, realtime=True)
-    if source_settings.kind == 'SIMULATED':
-        path, seed = existing_file(source_settings.bvh_file, "BVH take"), source_settings.seed
-        layout = strapping_layout(source_settings, package)
-        return BackgroundSource(lambda: SimulatedSource(str(path), layout=layout, seed=seed,
-                                                        fps=package.fps),
-                                layout, package.fps)
-    return WiiSource(assignment=sensor_assignment(source_settings), layout=package.layout)
+# ----------------------------------------------------------------------------- the take
+
+def embedded_take(clip_id):
+    """The path of the embedded CMU take ``clip_id``."""
+    return next(path for path in default_takes() if path.name.startswith(clip_id + "."))
+
+
+def simulated_take(source_settings):
+    """The BVH take a Simulated source plays: an embedded take or the user's file (checked)."""
+    if source_settings.take == 'FILE':
+        return existing_file(source_settings.bvh_file, "BVH take")
+    return embedded_take(source_settings.take)
 
 
 #: Strapping choice of a Simulated source -> degrees every sensor is turned about its limb.
@@ -151,9 +147,6 @@ def strapping_layout(source_settings, package):
     """The layout a Simulated source straps its sensors on as (the Source panel's Strapping):
     the model's, the model's turned about the limbs, or a layout file's sensors in the model's
     order (UserError naming the file when it lacks one of them)."""
-    from ...mocap_core.calibration import turned_about_limbs
-    from ...mocap_core import SensorLayout
-
     strapping = source_settings.strapping
     if strapping == 'MODEL':
         return package.layout
@@ -168,6 +161,29 @@ def strapping_layout(source_settings, package):
                         f"{', '.join(names)})")
     return SensorLayout(specs[name] for name in names)
 
+
+def simulated_source(source_settings, package, clock=None):
+    """A Simulated source of the Source panel's take, simulated on a thread once started
+    (about a second for a long take), so the interface never waits for it."""
+    path, seed = simulated_take(source_settings), source_settings.seed
+    layout = strapping_layout(source_settings, package)
+    options = {} if clock is None else {"clock": clock}
+    return BackgroundSource(lambda: SimulatedSource(str(path), layout=layout, seed=seed,
+                                                    fps=package.fps, **options),
+                            layout, package.fps)
+
+
+def open_source(source_settings, package):
+    """A new (not started) SensorSource for the Source panel's choice, in the model's layout."""
+    if source_settings.kind == 'FILE':
+        path = existing_file(source_settings.sensor_file, "sensor file")
+        return ReplaySource(str(path), layout=package.layout, realtime=True)
+    if source_settings.kind == 'SIMULATED':
+        return simulated_source(source_settings, package)
+    return WiiSource(assignment=sensor_assignment(source_settings), layout=package.layout)
+
+
+# ------------------------------------------------------------------------ calibration rows
 
 def source_key(source_settings, kind=None):
     """Which source a calibration is of: ``kind`` (default the Source panel's), with a simulated
@@ -193,8 +209,8 @@ def mount_key(source_settings, row, kind=None):
 
 
 def row_mount(source_settings, row, kind=None):
-    """The :class:`~mocap_core.mounts.Mount` of a sensor row, if it was calibrated for the
-    device that feeds it now (:func:`mount_key`), else None."""
+    """The Mount of a sensor row, if it was calibrated for the device that feeds it now
+    (:func:`mount_key`), else None."""
     if not row.mount_key or row.mount_key != mount_key(source_settings, row, kind):
         return None
     return Mount(row.name, row.mount_bone, tuple(row.mount_rotation), row.mount_residual)
@@ -213,9 +229,14 @@ def set_row_mount(source_settings, row, mount, kind=None):
     row.mount_residual = mount.residual_deg
 
 
+def calibrated_rows(source_settings):
+    """The sensor rows calibrated for the devices feeding them now."""
+    return [row for row in source_settings.sensors if row_mount(source_settings, row)]
+
+
 def panel_mounts(source_settings, layout, kind=None):
     """The mounts of the sensor rows calibrated for the devices feeding them now and sitting
-    on ``layout``'s bones -> :class:`~mocap_core.mounts.Mounts`, or None when there are none."""
+    on ``layout``'s bones -> Mounts, or None when there are none."""
     bones = {spec.name: spec.bone for spec in layout.sensors}
     mounts = [mount for row in source_settings.sensors
               if (mount := row_mount(source_settings, row, kind)) is not None
@@ -224,11 +245,8 @@ def panel_mounts(source_settings, layout, kind=None):
 
 
 def live_mounting(source_settings, package):
-    """The :class:`~..live.Mounting` of a live session: a replayed file's own mounts (beside it)
-    when it has them, else the Source panel's calibration of the devices feeding the sensors."""
-    from ...mocap_core.mounts import take_mounts
-    from ..live import Mounting
-
+    """The Mounting of a live session: a replayed file's own mounts (beside it) when it has
+    them, else the Source panel's calibration of the devices feeding the sensors."""
     if source_settings.kind == 'FILE' and source_settings.sensor_file:
         mounts, path = take_mounts(absolute(source_settings.sensor_file), package.layout)
         if mounts is not None:
@@ -241,7 +259,7 @@ def sensor_assignment(source_settings):
     """The Source panel's remote/accelerometer per sensor as a SensorAssignment: a row pinned to
     a serial names the serial, else its player number; a row calibrated for its remote carries
     its mount. UserError without rows."""
-    from ...mocap_core.devices.assignment import AssignmentEntry, SensorAssignment
+    from ...mocap_core import AssignmentEntry
 
     if not len(source_settings.sensors):
         raise UserError("no sensors to assign: load a model, then Scan (Source panel)")
@@ -250,19 +268,74 @@ def sensor_assignment(source_settings):
                             for row in source_settings.sensors)
 
 
-def show_default_assignment(source_settings, layout):
-    """Reset the Source panel's rows to ``layout``'s sensors with the default assignment."""
-    from ...mocap_core.devices.assignment import SensorAssignment
-
-    source_settings.sensors.clear()
-    for entry in SensorAssignment.default(layout).entries:
-        row = source_settings.sensors.add()
-        row.name = entry.sensor
-        row.remote = entry.remote
-        row.accelerometer = entry.accelerometer
-
-
 def show_sensor_status(statuses):
     """Keep the live source's ``SensorStatus`` objects for the Source panel's sensor rows of
     the same names (runtime state, never saved)."""
     runtime.state.sensor_status = {status.name: status for status in statuses}
+
+
+# ---------------------------------------------------------- what a button needs (its poll)
+
+def missing_model(context):
+    """What is missing for a button that needs the model (None: nothing)."""
+    scene_settings = settings(context)
+    if current_model(scene_settings) is not None:
+        return None
+    if scene_settings.model.filepath:
+        return "Load the model file first (Model panel: Load Model)"
+    if runtime.state.bundled_model is None:
+        return "No model yet: choose a model file or Train Default Model (Model panel)"
+    return "The pretrained model is not loaded yet (Model panel: Load Model)"
+
+
+def missing_source(context):
+    """What the Source panel's source lacks before it can run (None: nothing)."""
+    source = settings(context).source
+    if source.kind == 'SIMULATED' and source.take == 'FILE' and not source.bvh_file:
+        return "Choose a BVH take for the Simulated source (Source panel)"
+    if source.kind == 'SIMULATED' and source.strapping == 'LAYOUT' and not source.strapping_file:
+        return "Choose the strapping layout file (Source panel)"
+    if source.kind == 'FILE' and not source.sensor_file:
+        return "Choose a sensor file to replay (Source panel)"
+    if source.kind == 'WII' and not len(source.sensors):
+        return "Scan for the Wii Remotes first (Source panel)"
+    return None
+
+
+def missing_rig(context):
+    """What the rig lacks for driving or baking (None: nothing)."""
+    rig_settings = settings(context).rig
+    obj = rig_settings.armature
+    if obj is None or obj.type != 'ARMATURE':
+        return "Choose the armature to drive (Rig panel), or Add Model Armature"
+    if not any(item.bone for item in rig_settings.bone_map):
+        return "The bone map is empty: Auto-Fill it (Rig panel)"
+    return None
+
+
+def busy(context):
+    """What is running that a button must wait for (None: nothing)."""
+    state = runtime.state
+    if state.bake is not None:
+        return "A bake is running (Esc or Cancel Bake stops it)"
+    if state.calibration is not None and not state.calibration.finished:
+        return "A calibration is running (Source panel: Cancel)"
+    return None
+
+
+def first_missing(context, *checks):
+    """The first of ``checks``' answers that names something missing, or None."""
+    for check in checks:
+        missing = check(context)
+        if missing is not None:
+            return missing
+    return None
+
+
+def poll_needs(cls, context, *checks):
+    """A poll: True when none of ``checks`` finds anything missing; else the tooltip of the
+    greyed-out button says the first thing that is."""
+    missing = first_missing(context, *checks)
+    if missing is not None:
+        cls.poll_message_set(missing)
+    return missing is None

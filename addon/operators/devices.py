@@ -1,109 +1,34 @@
 """Device operators: scan for Wii Remotes, assign their accelerometers to the model's sensors,
 save and load the assignment.
 
-A Scan opens every remote found on a short-lived reader (:class:`RemoteScan`) to learn its
-extension and battery, and waits for the handshakes from a timer (the interface stays
-responsive); while live from Wii Remotes it shows the live reader's remotes instead. Sensor rows
-are pinned to the serial number of the remote at their player number when the Scan saw one
-(:meth:`SensorAssignment.pinned`), so the assignment survives another connection order.
+A Scan (the core's :class:`~mocap_core.devices.scan.RemoteScan`) opens every remote found on a
+short-lived reader to learn its extension and battery; a ``bpy.app.timers`` function waits for
+the handshakes (the interface stays responsive); while live from Wii Remotes it shows the live
+reader's remotes instead. Sensor rows are pinned to the serial number of the remote at their
+player number when the Scan saw one (:meth:`SensorAssignment.pinned`), so the assignment
+survives another connection order.
 """
-
-import time
 
 import bpy
 from bpy.props import StringProperty
 from bpy_extras.io_utils import ExportHelper, ImportHelper
 
-from ...mocap_core.devices.assignment import SensorAssignment
-from ...mocap_core.devices.hid_transport import find_remotes, no_remotes_message
-from ...mocap_core.devices.reader import WiimoteReader
-from ...mocap_core.devices.sources import WiiSource
+from ...mocap_core import (RemoteScan, SensorAssignment, WiiSource, live_remotes,
+                           scanned_remotes)
 from .. import runtime
-from .common import (UserError, absolute, model_package, redraw_sidebar, reports_errors,
-                     sensor_assignment, set_row_mount, settings, show_default_assignment)
+from ..scene_setup import absolute, current_model, show_default_assignment
+from .common import (UserError, missing_model, model_package, poll_needs, push_undo,
+                     redraw_sidebar, reports_errors, sensor_assignment, set_row_mount, settings)
 
-#: How long a Scan waits for the remotes' handshakes (extension, battery), s.
-SCAN_TIMEOUT_S = 3.0
-#: How often the Scan operator checks the handshakes, s.
+#: How often a Scan checks the handshakes, s.
 SCAN_POLL_INTERVAL_S = 0.1
 
 
-class RemoteScan:
-    """Find the paired Wii Remotes and learn their extension and battery.
-
-    :meth:`start` enumerates once and opens every remote found on a new
-    :class:`~mocap_core.devices.reader.WiimoteReader` (``reader_options`` go to it; the hidapi
-    backend is :func:`~mocap_core.devices.hid_transport.load_backend`'s unless ``backend`` is
-    given); :attr:`finished` is True once every remote it opened finished its handshake or
-    dropped, or ``timeout_s`` s (by ``clock``) after the start; :meth:`stop` closes them.
-    """
-
-    def __init__(self, timeout_s=SCAN_TIMEOUT_S, clock=time.monotonic, **reader_options):
-        self.reader = WiimoteReader(**reader_options)
-        self.timeout_s = timeout_s
-        self.clock = clock
-        self.found = []
-        self._deadline = None
-
-    def start(self):
-        """Enumerate and open the remotes (returns at once); :class:`DeviceError` without
-        hidapi. Returns self."""
-        self._deadline = self.clock() + self.timeout_s
-        self.reader.start()
-        self.found = find_remotes(self.reader.last_enumeration)
-        if not self.found:
-            self.reader.stop()
-        return self
-
-    @property
-    def finished(self):
-        """True when there is nothing more to wait for."""
-        if not self.found or self.clock() >= self._deadline:
-            return True
-        return all(status.settled or not status.connected for status in self.reader.remotes())
-
-    def stop(self):
-        """Close the remotes; returns their :class:`RemoteStatus` list (slot order) as it was
-        just before."""
-        statuses = self.reader.remotes()
-        self.reader.stop()
-        return statuses
-
-    def message(self):
-        """What to tell the user: the setup hints when no remote was found, the errors of the
-        remotes that could not be opened, else ""."""
-        if not self.found:
-            hints = no_remotes_message(self.reader.last_enumeration)
-            return "\n".join(self.reader.errors + [hints])
-        return "\n".join(self.reader.errors)
-
-
-def show_remotes(found, statuses, message):
-    """Keep what a Scan found for the Source panel (runtime state): one
-    :class:`~..runtime.ScannedRemote` per RemoteInfo ``found`` (enumeration), with the
-    extension, battery and player of its RemoteStatus in ``statuses`` (matched by serial, else
-    path); ``message`` (text, "" for none)."""
-    by_serial = {status.serial: status for status in statuses}
-    by_path = {status.path: status for status in statuses}
-    remotes = []
-    for info in found:
-        status = by_serial.get(info.serial) if info.serial else by_path.get(info.display_path)
-        remote = runtime.ScannedRemote(serial=info.serial, path=info.display_path)
-        if status is not None:
-            remote.player = status.slot + 1
-            remote.connected = status.connected
-            remote.extension = status.extension
-            remote.battery = status.battery
-            remote.battery_low = status.battery_low
-        remotes.append(remote)
+def show_remotes(remotes, message):
+    """Keep what a Scan found for the Source panel (runtime state): ``remotes`` (the
+    ScannedRemote list) and ``message`` (text, "" for none)."""
     runtime.state.remotes = remotes
     runtime.state.scan_message = message
-
-
-def show_live_remotes(source):
-    """Fill the remote list from a running WiiSource's reader (no second opening)."""
-    found = find_remotes(source.reader.last_enumeration)
-    show_remotes(found, source.reader.remotes(), "\n".join(source.messages()))
 
 
 def apply_assignment(source_settings, assignment):
@@ -140,26 +65,41 @@ def start_scan(context):
     source_settings = settings(context).source
     live = runtime.state.live
     if live is not None and isinstance(live.source, WiiSource):
-        show_live_remotes(live.source)
+        show_remotes(*live_remotes(live.source))
         return None
-    if not len(source_settings.sensors) and settings(context).model.filepath:
+    if not len(source_settings.sensors):
         show_default_assignment(source_settings, model_package(context).layout)
     scan = RemoteScan().start()
     if not scan.found:
-        show_remotes([], [], scan.message())
+        show_remotes([], scan.message())
         return None
     runtime.state.scan = scan
     return scan
 
 
-def finish_scan(context, scan):
+def finish_scan(scene, scan):
     """Close the Scan's remotes, list them and pin the sensor rows to their serials."""
-    source_settings = settings(context).source
+    source_settings = scene.lowcost_mocap.source
     statuses = scan.stop()
     runtime.state.scan = None
-    show_remotes(scan.found, statuses, scan.message())
+    show_remotes(scanned_remotes(scan.found, statuses), scan.message())
     if len(source_settings.sensors):
         pin_to_serials(source_settings)
+
+
+def poll_scan(scan, scene_name):
+    """The Scan's timer: when the handshakes are done, list the remotes. Returns the next
+    interval, or None to stop."""
+    if runtime.state.scan is not scan:  # stopped meanwhile (a file load, disabled)
+        return None
+    if not scan.finished:
+        return SCAN_POLL_INTERVAL_S
+    scene = bpy.data.scenes.get(scene_name) or bpy.context.scene
+    finish_scan(scene, scan)
+    print(f"Low-Cost Mocap: scan: {scan_report()[1]}", flush=True)
+    push_undo("Scan")  # the rows were pinned to the serials found: a step of their own
+    redraw_sidebar()
+    return None
 
 
 def scan_report():
@@ -183,41 +123,23 @@ class LOWCOST_MOCAP_OT_devices_scan(bpy.types.Operator):
     bl_idname = "lowcost_mocap.devices_scan"
     bl_label = "Scan"
 
-    _scan = None
-    _timer = None
-
     @classmethod
     def poll(cls, context):
-        return not runtime.state.scanning
+        if runtime.state.scanning:
+            cls.poll_message_set("A Scan is running")
+            return False
+        return poll_needs(cls, context, missing_model)
 
     @reports_errors
     def execute(self, context):
-        self._scan = start_scan(context)
-        if self._scan is None:
+        scan = start_scan(context)
+        if scan is None:
             self.report(*scan_report())
             return {'FINISHED'}
-        wm = context.window_manager
-        self._timer = wm.event_timer_add(SCAN_POLL_INTERVAL_S, window=context.window)
-        wm.modal_handler_add(self)
-        return {'RUNNING_MODAL'}
-
-    def modal(self, context, event):
-        if event.type != 'TIMER' or not self._scan.finished:
-            return {'PASS_THROUGH'}
-        self._end(context)
-        finish_scan(context, self._scan)
-        self.report(*scan_report())
-        redraw_sidebar(context)
+        scene_name = context.scene.name
+        bpy.app.timers.register(lambda: poll_scan(scan, scene_name),
+                                first_interval=SCAN_POLL_INTERVAL_S)
         return {'FINISHED'}
-
-    def cancel(self, context):
-        self._end(context)
-        self._scan.stop()
-        runtime.state.scan = None
-
-    def _end(self, context):
-        context.window_manager.event_timer_remove(self._timer)
-        self._timer = None
 
 
 class LOWCOST_MOCAP_OT_devices_default_assignment(bpy.types.Operator):
@@ -225,6 +147,11 @@ class LOWCOST_MOCAP_OT_devices_default_assignment(bpy.types.Operator):
 
     bl_idname = "lowcost_mocap.devices_default_assignment"
     bl_label = "Default Assignment"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    @classmethod
+    def poll(cls, context):
+        return poll_needs(cls, context, missing_model)
 
     @reports_errors
     def execute(self, context):
@@ -262,6 +189,7 @@ class LOWCOST_MOCAP_OT_assignment_load(bpy.types.Operator, ImportHelper):
 
     bl_idname = "lowcost_mocap.assignment_load"
     bl_label = "Load Assignment"
+    bl_options = {'REGISTER', 'UNDO'}
 
     filter_glob: StringProperty(default="*.json", options={'HIDDEN'})
 
@@ -272,8 +200,8 @@ class LOWCOST_MOCAP_OT_assignment_load(bpy.types.Operator, ImportHelper):
         if not names:
             raise UserError("no sensors to assign: load a model first (Model panel)")
         path = absolute(self.filepath)
-        model = settings(context).model.filepath  # with a model, its bones check the mounts
-        layout = model_package(context).layout if model else names
+        package = current_model(settings(context))  # with a model, its bones check the mounts
+        layout = package.layout if package is not None else names
         apply_assignment(source_settings, SensorAssignment.load(path, layout))
         source_settings.assignment_path = self.filepath
         self.report({'INFO'}, f"loaded the sensor assignment {path}")
@@ -295,5 +223,6 @@ class LOWCOST_MOCAP_OT_copy_text(bpy.types.Operator):
         return {'FINISHED'}
 
 
-CLASSES = (LOWCOST_MOCAP_OT_devices_scan, LOWCOST_MOCAP_OT_copy_text, LOWCOST_MOCAP_OT_devices_default_assignment, LOWCOST_MOCAP_OT_assignment_save,
+CLASSES = (LOWCOST_MOCAP_OT_devices_scan, LOWCOST_MOCAP_OT_copy_text,
+           LOWCOST_MOCAP_OT_devices_default_assignment, LOWCOST_MOCAP_OT_assignment_save,
            LOWCOST_MOCAP_OT_assignment_load)

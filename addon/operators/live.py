@@ -1,12 +1,15 @@
-"""Live driving and recording: a modal operator polls the source on a timer.
+"""Live driving and recording: a modal operator polls the source on a timer (modal, so Esc
+stops it).
 
-The per-tick work is :class:`~..live.LiveSession`'s; the operator only starts it, calls
-``tick()`` on TIMER events and ends on Escape. Every way a session ends goes through
-:func:`end_live` (Stop, Escape, the end of a replay, a failed tick, a deleted rig, a file load,
-disabling the add-on): it keys a running take, stops the source, removes the timer and leaves
-an :class:`~..runtime.EndedRun` for the Live panel, so no half state survives. Undo and redo
-(``bpy.app.handlers``) only make the session set its rig up again; a file load ends it. Stopping
-leaves the pose as it is (nothing the user did not ask for is restored).
+The per-tick work is the core's :class:`~mocap_core.live.session.LiveSession`; the operator
+only starts it, calls ``tick()`` on TIMER events and ends on Escape. Every way a session ends
+goes through :func:`end_live` (Stop, Escape, the end of a replay, a failed tick, a deleted rig, a
+file load, disabling the add-on): it keys a running take, stops the source, removes the timer
+and leaves an :class:`~mocap_core.live.session.EndedRun` for the Live panel, so no half state
+survives. A take is keyed on whole scene frames onto an NLA track of its own, in an undo step of
+its own (Ctrl+Z afterwards undoes what came after, never past the take). Undo and redo
+(``bpy.app.handlers``) only make the session set its rig up again; a file load ends it.
+Stopping leaves the pose as it is (nothing the user did not ask for is restored).
 """
 
 import time
@@ -14,11 +17,13 @@ import time
 import bpy
 from bpy.app.handlers import persistent
 
-from .. import runtime
-from ..live import LiveEnded, LiveSession, RigHandle, rig_setup
-from .common import (REPORTED_ERRORS, armature, live_mounting, model_package, open_source,
-                     redraw_sidebar, reports_errors, scene_bone_map, scene_fps, settings,
-                     show_sensor_status, take_folder)
+from ...mocap_core import EndedRun, LiveEnded, LiveSession, resample_keys, synthesis_of
+from .. import keying, runtime, scene_setup
+from ..rig import RigHandle, rig_setup
+from .common import (REPORTED_ERRORS, armature, busy, first_missing, live_mounting,
+                     missing_model, missing_rig, missing_source, model_package, open_source,
+                     poll_needs, push_undo, redraw_sidebar, reports_errors, scene_bone_map,
+                     scene_fps, settings, show_sensor_status, take_folder)
 
 #: Timer interval of the live loop, s (faster than the 60 Hz sensor frames).
 TICK_INTERVAL_S = 1.0 / 120.0
@@ -33,7 +38,7 @@ def build_session(context):
     package = model_package(context)
     setup = rig_setup(package, lambda: scene_bone_map(bpy.context.scene))
     source_settings = settings(context).source
-    return LiveSession(open_source(source_settings, package), package.model,
+    return LiveSession(open_source(source_settings, package), synthesis_of(package),
                        RigHandle(armature(context)), setup,
                        mounting=live_mounting(source_settings, package))
 
@@ -43,6 +48,7 @@ def tick(context):
     session when its replay has ended."""
     session = runtime.state.live
     if session.tick():
+        runtime.state.live_ran = True
         now = time.monotonic()
         if now - runtime.state.status_shown_at >= STATUS_INTERVAL_S:
             runtime.state.status_shown_at = now
@@ -52,9 +58,30 @@ def tick(context):
         end_live("the replay ended", ended=True)
 
 
-def end_live(reason, ended=False, error=False, key_take=True):
+def key_recorded_take(obj, take, scene):
+    """Key a :class:`~mocap_core.live.recorder.RecordedTake` onto ``obj``: whole scene frames
+    from its start frame, on an NLA track of its own; the scene's end frame moves out to the
+    take's end if it was before. Returns the action."""
+    keys = resample_keys(take.times, take.rotations, take.scene_fps, take.start_frame,
+                         take.locations)
+    action = keying.key_take(obj, keys, take.action_name, take.bone_names, take.root_bone)
+    if scene is not None and scene.frame_end < keys.frames[-1]:
+        scene.frame_end = int(keys.frames[-1])
+    return action
+
+
+def stop_recording(session):
+    """End the session's take and key it onto its rig -> the action, or None (no frames)."""
+    take = session.stop_recording()
+    if take is None:
+        return None
+    return key_recorded_take(session.rig.require(), take, bpy.context.scene)
+
+
+def end_live(reason, ended=False, error=False, key_take=True, undo=True):
     """End the running session, if any: key a running take onto the rig (if it is still
-    there and ``key_take``), stop the source, remove the timer, and leave an EndedRun saying
+    there and ``key_take``; in an undo step of its own if ``undo``: the operator ending it
+    pushes its own otherwise), stop the source, remove the timer, and leave an EndedRun saying
     ``reason`` for the Live panel. Returns that EndedRun (None if nothing was running)."""
     session = runtime.state.live
     if session is None:
@@ -66,9 +93,11 @@ def end_live(reason, ended=False, error=False, key_take=True):
                      f"{session.recorder.csv_path}; Bake turns it into an action)")
     elif session.recorder is not None:
         try:
-            action = session.stop_recording()
+            action = stop_recording(session)
             if action is not None:
                 notes.append(f"recorded action {action.name!r}")
+                if undo:
+                    push_undo(f"Record {action.name}")
         except REPORTED_ERRORS as problem:
             notes.append(str(problem))
             error = True
@@ -76,7 +105,7 @@ def end_live(reason, ended=False, error=False, key_take=True):
     if session.timer is not None:
         bpy.context.window_manager.event_timer_remove(session.timer)
         session.timer = None
-    run = runtime.EndedRun("; ".join(notes), session.stats, ended=ended, error=error,
+    run = EndedRun("; ".join(notes), session.stats, ended=ended, error=error,
                            mounting=session.mounting)
     runtime.state.ended = run
     print(f"Low-Cost Mocap: live {'ended' if ended else 'stopped'}: {run.message}", flush=True)
@@ -94,16 +123,24 @@ def rig_changed_handler(*_args):
 @persistent
 def file_loading_handler(*_args):
     """``load_pre``: another file replaces this one: end the session before its rig goes, a
-    calibration under way (its mounts belong to this file's sensor rows) and a training (its
-    model would be loaded into this file's settings)."""
+    calibration under way (its mounts belong to this file's sensor rows), a bake (its action
+    would land in this file) and a training (its model would be loaded into this file's
+    settings)."""
     end_live("another file was opened", error=True, key_take=False)
     runtime.state.cancel_calibration()
+    runtime.state.cancel_bake("bake cancelled: another file was opened")
     runtime.state.cancel_training("training cancelled: another file was opened")
+
+
+@persistent
+def file_loaded_handler(*_args):
+    """``load_post``: the new file's scene gets its model; the old file's messages go."""
+    scene_setup.file_loaded(bpy.context.scene)
 
 
 #: ``bpy.app.handlers`` list name -> handler, added by :func:`add_handlers`.
 HANDLERS = {"undo_post": rig_changed_handler, "redo_post": rig_changed_handler,
-            "load_pre": file_loading_handler}
+            "load_pre": file_loading_handler, "load_post": file_loaded_handler}
 
 
 def add_handlers():
@@ -122,12 +159,11 @@ def remove_handlers():
             handlers.remove(handler)
 
 
-def stop_recording(operator):
-    """Key the running take onto the armature and report its action."""
-    action = runtime.state.live.stop_recording()
-    if action is not None:
-        operator.report({'INFO'}, f"recorded action {action.name!r}")
-    return action
+def missing_for_live(context):
+    """What Start Live needs before it can run (None: nothing)."""
+    if runtime.state.live is not None:
+        return "Live is running"
+    return first_missing(context, missing_model, missing_source, missing_rig, busy)
 
 
 class LOWCOST_MOCAP_OT_live(bpy.types.Operator):
@@ -141,8 +177,7 @@ class LOWCOST_MOCAP_OT_live(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        calibration = runtime.state.calibration  # a calibration under way holds the source
-        return runtime.state.live is None and (calibration is None or calibration.finished)
+        return poll_needs(cls, context, missing_for_live)
 
     @reports_errors
     def execute(self, context):
@@ -183,13 +218,17 @@ class LOWCOST_MOCAP_OT_live_stop(bpy.types.Operator):
 
     bl_idname = "lowcost_mocap.live_stop"
     bl_label = "Stop Live"
+    bl_options = {'REGISTER', 'UNDO'}
 
     @classmethod
     def poll(cls, context):
-        return runtime.state.live is not None
+        if runtime.state.live is None:
+            cls.poll_message_set("Live is not running")
+            return False
+        return True
 
     def execute(self, context):
-        run = end_live("Stop Live was pressed")
+        run = end_live("Stop Live was pressed", undo=False)  # this operator's own undo step
         self.report({'WARNING'} if run.error else {'INFO'}, f"live stopped: {run.message}")
         return {'FINISHED'}
 
@@ -202,7 +241,14 @@ class LOWCOST_MOCAP_OT_record_start(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return runtime.state.live is not None and runtime.state.live.recorder is None
+        live = runtime.state.live
+        if live is None:
+            cls.poll_message_set("Start Live first: Record keeps what Live shows")
+            return False
+        if live.recorder is not None:
+            cls.poll_message_set("Already recording")
+            return False
+        return True
 
     @reports_errors
     def execute(self, context):
@@ -217,22 +263,30 @@ class LOWCOST_MOCAP_OT_record_start(bpy.types.Operator):
 
 
 class LOWCOST_MOCAP_OT_record_stop(bpy.types.Operator):
-    """End the take and key it into a new action on its own NLA track"""
+    """End the take and key it on whole scene frames into a new action on its own NLA track"""
 
     bl_idname = "lowcost_mocap.record_stop"
     bl_label = "Stop Recording"
+    bl_options = {'REGISTER', 'UNDO'}
 
     @classmethod
     def poll(cls, context):
-        return runtime.state.live is not None and runtime.state.live.recorder is not None
+        live = runtime.state.live
+        if live is None or live.recorder is None:
+            cls.poll_message_set("Not recording")
+            return False
+        return True
 
     def execute(self, context):
         try:
-            stop_recording(self)
+            action = stop_recording(runtime.state.live)
         except LiveEnded as problem:
             self.report({'ERROR'}, str(problem))
             return {'CANCELLED'}
+        if action is not None:
+            self.report({'INFO'}, f"recorded action {action.name!r}")
         return {'FINISHED'}
 
 
-CLASSES = (LOWCOST_MOCAP_OT_live, LOWCOST_MOCAP_OT_live_stop, LOWCOST_MOCAP_OT_record_start, LOWCOST_MOCAP_OT_record_stop)
+CLASSES = (LOWCOST_MOCAP_OT_live, LOWCOST_MOCAP_OT_live_stop, LOWCOST_MOCAP_OT_record_start,
+           LOWCOST_MOCAP_OT_record_stop)

@@ -1,56 +1,53 @@
-"""Model operators: load a model file, train one in a child process (from the panel's data and
-method, or the default method on the embedded CMU takes with one click), cancel a training."""
+"""Model operators: load a model file (or the pretrained one), train one in a child process
+(from the panel's data and method, or the default method on the embedded CMU takes: Train
+Default Model, which says how long it will take here before it starts), cancel a training.
 
+A training is polled by a ``bpy.app.timers`` function, never a modal operator: Blender does not
+autosave while a modal operator runs, and a training can take twenty minutes.
+"""
+
+import time
 from pathlib import Path
 
 import bpy
 from bpy.props import StringProperty
 
-from ...mocap_core import DEFAULT_METHOD, default_takes
+from ...mocap_core import DEFAULT_METHOD, default_takes, expected_seconds, speed_probe
 from .. import runtime
-from ..rig import BoneMap
+from ..scene_setup import absolute, show_model
 from ..training import TrainingJob, panel_params
-from .common import (REPORTED_ERRORS, UserError, absolute, model_package, redraw_sidebar,
-                     reports_errors, settings, show_bone_map, show_default_assignment)
+from .common import (UserError, model_package, push_undo, redraw_sidebar, reports_errors,
+                     settings)
 
-#: How often the Train operators poll their background job, s.
+#: How often a training is polled, s.
 POLL_INTERVAL_S = 0.25
-#: File name of the default model in the add-on's user data folder.
+#: File name of a retrained default model in the add-on's user data folder.
 DEFAULT_MODEL_FILE = "default_model.npz"
 #: The add-on's top package (``bl_ext.<repository>.lowcost_mocap`` when installed as an
 #: extension): this module is ``<top>.addon.operators.model``.
 ADDON_PACKAGE = __package__.rsplit(".", 2)[0]
 
 
-def model_loaded(context, package):
-    """After a model is loaded: show its sensors (the rows are kept when they are the model's
-    sensors already), and fill the bone map if a rig is chosen."""
-    scene_settings = settings(context)
-    if [row.name for row in scene_settings.source.sensors] != list(package.layout.names):
-        show_default_assignment(scene_settings.source, package.layout)
-    obj = scene_settings.rig.armature
-    if obj is not None:
-        bones = [bone.name for bone in obj.data.bones]
-        show_bone_map(scene_settings.rig, BoneMap.auto_fill(package.joint_names, bones),
-                      package.joint_names)
-    runtime.state.model_status = (f"{package.method} model, {len(package.joint_names)} joints, "
-                                  f"{len(package.layout.names)} sensors")
-
-
 class LOWCOST_MOCAP_OT_load_model(bpy.types.Operator):
-    """Load the model file and show its sensors and joints"""
+    """Load the model file (empty: the pretrained model) and show its sensors and joints"""
 
     bl_idname = "lowcost_mocap.load_model"
     bl_label = "Load Model"
+    bl_options = {'REGISTER', 'UNDO'}
 
     def execute(self, context):
+        scene_settings = settings(context)
         try:
             package = model_package(context)
-        except REPORTED_ERRORS as error:
+        except UserError as error:
             runtime.state.model_status = str(error)
             self.report({'ERROR'}, str(error))
             return {'CANCELLED'}
-        model_loaded(context, package)
+        except (OSError, ValueError) as error:
+            runtime.state.model_status = str(error)
+            self.report({'ERROR'}, str(error))
+            return {'CANCELLED'}
+        show_model(scene_settings, package, pretrained=not scene_settings.model.filepath)
         self.report({'INFO'}, runtime.state.model_status)
         return {'FINISHED'}
 
@@ -92,26 +89,43 @@ def default_training_job(context):
                        seed=model.seed)
 
 
-def start_training(context, output_path):
-    """Start a TrainingJob from the Model panel's settings, writing ``output_path``."""
-    return start_job(context, panel_training_job(context, output_path))
+def default_training_estimate():
+    """How long Train Default Model takes on this machine, s: the build's stage times of the
+    pretrained model scaled by this machine's speed probe against the build machine's (about
+    half a second to measure); None without the build's figures."""
+    info = runtime.state.bundled_info or {}
+    stages, probe = info.get("stage_seconds"), info.get("probe_seconds")
+    if not stages or not probe:
+        return None
+    return expected_seconds(stages, probe, speed_probe())
+
+
+def duration_text(seconds):
+    """``seconds`` in words: "45 s", "3 min", "1 h 5 min"."""
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    minutes = round(seconds / 60)
+    return f"{minutes} min" if minutes < 60 else f"{minutes // 60} h {minutes % 60} min"
 
 
 def start_job(context, job):
-    """Start the TrainingJob ``job`` and show it in the Model panel."""
+    """Start the TrainingJob ``job``, show it in the Model panel and poll it from a timer."""
     job.output_path.parent.mkdir(parents=True, exist_ok=True)
     job.start()
-    runtime.state.training = job
-    runtime.state.training_progress = 0.0
-    runtime.state.model_status = f"training: {job.poll()[2]}"
+    state = runtime.state
+    state.training = job
+    state.training_progress = 0.0
+    state.model_status = f"training: {job.poll()[2]}"
+    scene_name = context.scene.name
+    bpy.app.timers.register(lambda: poll_training(job, scene_name),
+                            first_interval=POLL_INTERVAL_S)
     return job
 
 
-def show_training_progress():
-    """Show the running training job's progress; when it ends, forget it (saying so if it
-    failed) -> True when it has ended."""
+def show_training_progress(job):
+    """Show ``job``'s progress; when it ends, forget it (saying so if it failed) -> True when
+    it has ended."""
     state = runtime.state
-    job = state.training
     finished, state.training_progress, doing = job.poll()
     state.model_status = f"training: {doing}"
     if finished:
@@ -121,72 +135,57 @@ def show_training_progress():
     return finished
 
 
-def poll_training(context):
-    """Show the training job's progress; when it ends, load the new model. True when done.
+def finish_training(job, scene_name):
+    """A training ended well: its model becomes the Model File of the scene it was started in
+    (loaded, its sensors and bone map shown), in an undo step of its own."""
+    scene = bpy.data.scenes.get(scene_name) or bpy.context.scene
+    scene_settings = scene.lowcost_mocap
+    scene_settings.model.filepath = str(job.output_path)
+    show_model(scene_settings, runtime.state.model(str(job.output_path)))
+    runtime.state.model_status += f" (trained in {duration_text(job.elapsed_s)})"
+    push_undo("Train Model")
+
+
+def poll_training(job, scene_name):
+    """The training's timer: show its progress; when it ends, load the new model. Returns the
+    next interval, or None to stop (it ended, or was cancelled: a file load, Cancel Training,
+    the add-on disabled).
 
     While it runs only the sidebar is redrawn, and only when what it shows changed (redrawing
     the 3D Viewport at every poll cost Blender under Xvfb half a core, taken from the
     training)."""
     state = runtime.state
-    job = state.training
+    if state.training is not job:
+        return None
     shown = (state.training_progress, state.model_status)
-    finished = show_training_progress()
-    if finished and job.error is None:
-        settings(context).model.filepath = str(job.output_path)
-        model_loaded(context, state.model(str(job.output_path)))
-    if finished:
-        redraw_sidebar(context)  # the model's sensors and bone map may show in other panels
-    elif shown != (state.training_progress, state.model_status):
-        redraw_sidebar(context, sidebar_only=True)
-    return finished
-
-
-def remove_timer(operator, context):
-    """Remove a Train operator's polling timer (if it has one)."""
-    if operator._timer is not None:
-        context.window_manager.event_timer_remove(operator._timer)
-        operator._timer = None
+    if not show_training_progress(job):
+        if shown != (state.training_progress, state.model_status):
+            redraw_sidebar(sidebar_only=True)
+        return POLL_INTERVAL_S
+    if job.error is None:
+        finish_training(job, scene_name)
+    print(f"Low-Cost Mocap: {state.model_status}", flush=True)
+    redraw_sidebar()  # the model's sensors and bone map may show in other panels
+    return None
 
 
 class TrainingOperator:
-    """What both Train operators share: start a job (``job(context)``), poll it on a timer,
-    load the model when it is done. The job runs in a child process; Blender data is only
-    touched here, on the main thread. A job cancelled meanwhile (Cancel Training, a file load,
-    the add-on disabled) ends the operator."""
-
-    _timer = None
-    _job = None
+    """What both Train operators share: start a job (``job(context)``) in a child process,
+    polled by a timer (:func:`poll_training`); Blender data is only touched on the main
+    thread."""
 
     @classmethod
     def poll(cls, context):
-        return runtime.state.training is None
+        if runtime.state.training is not None:
+            cls.poll_message_set("A training is running (Cancel Training stops it)")
+            return False
+        return True
 
     @reports_errors
     def execute(self, context):
-        self._job = start_job(context, self.job(context))
-        wm = context.window_manager
-        self._timer = wm.event_timer_add(POLL_INTERVAL_S, window=context.window)
-        wm.modal_handler_add(self)
-        return {'RUNNING_MODAL'}
-
-    def modal(self, context, event):
-        if event.type != 'TIMER':
-            return {'PASS_THROUGH'}
-        if runtime.state.training is not self._job:  # cancelled
-            remove_timer(self, context)
-            return {'CANCELLED'}
-        if not poll_training(context):
-            return {'PASS_THROUGH'}
-        remove_timer(self, context)
-        status = runtime.state.model_status
-        self.report({'ERROR'} if status.startswith("training failed") else {'INFO'}, status)
+        job = start_job(context, self.job(context))
+        self.report({'INFO'}, f"training {job.method} in the background")
         return {'FINISHED'}
-
-    def cancel(self, context):
-        """Blender cancels the operator when another file is opened: the training stops too
-        (its model file stays as it was)."""
-        remove_timer(self, context)
-        runtime.state.cancel_training()
 
 
 class LOWCOST_MOCAP_OT_train_model(TrainingOperator, bpy.types.Operator):
@@ -197,6 +196,14 @@ class LOWCOST_MOCAP_OT_train_model(TrainingOperator, bpy.types.Operator):
 
     filepath: StringProperty(subtype='FILE_PATH', description="Model file to write")
     filter_glob: StringProperty(default="*.npz", options={'HIDDEN'})
+
+    @classmethod
+    def poll(cls, context):
+        if not settings(context).model.train_input:
+            cls.poll_message_set("Choose the training data first (a database .npz or a "
+                                 "folder of BVH takes)")
+            return False
+        return super().poll(context)
 
     def invoke(self, context, event):
         if not self.filepath:
@@ -209,11 +216,24 @@ class LOWCOST_MOCAP_OT_train_model(TrainingOperator, bpy.types.Operator):
 
 
 class LOWCOST_MOCAP_OT_train_default_model(TrainingOperator, bpy.types.Operator):
-    """Train the default method on the embedded CMU takes, save the model (Default Model File,
-    else the add-on's user data folder) and load it"""
+    """Retrain the default model on the embedded CMU takes (says how long it takes here before
+    it starts), save it (Default Model File, else the add-on's user data folder) and load it"""
 
     bl_idname = "lowcost_mocap.train_default_model"
     bl_label = "Train Default Model"
+
+    def invoke(self, context, event):
+        started = time.monotonic()
+        runtime.state.training_estimate_s = default_training_estimate()
+        print(f"Low-Cost Mocap: speed probe in {time.monotonic() - started:.1f} s", flush=True)
+        return context.window_manager.invoke_props_dialog(self, width=360)
+
+    def draw(self, context):
+        estimate = runtime.state.training_estimate_s
+        self.layout.label(text=f"{DEFAULT_METHOD} on the embedded takes: about "
+                               f"{duration_text(estimate)} here" if estimate is not None
+                          else f"{DEFAULT_METHOD} on the embedded takes (duration unknown)")
+        self.layout.label(text="Blender stays usable; the Model panel shows the progress")
 
     def job(self, context):
         return default_training_job(context)
@@ -227,7 +247,10 @@ class LOWCOST_MOCAP_OT_train_cancel(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return runtime.state.training is not None
+        if runtime.state.training is None:
+            cls.poll_message_set("No training is running")
+            return False
+        return True
 
     def execute(self, context):
         runtime.state.cancel_training()
@@ -236,5 +259,5 @@ class LOWCOST_MOCAP_OT_train_cancel(bpy.types.Operator):
         return {'FINISHED'}
 
 
-CLASSES = (LOWCOST_MOCAP_OT_load_model, LOWCOST_MOCAP_OT_train_model, LOWCOST_MOCAP_OT_train_default_model,
-           LOWCOST_MOCAP_OT_train_cancel)
+CLASSES = (LOWCOST_MOCAP_OT_load_model, LOWCOST_MOCAP_OT_train_model,
+           LOWCOST_MOCAP_OT_train_default_model, LOWCOST_MOCAP_OT_train_cancel)
