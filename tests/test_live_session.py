@@ -1,0 +1,281 @@
+"""The live path without Blender: a LiveSession driving a rig (a stand-in handle and writer)
+from a real ReplaySource, the take recorded on its own thread giving what a whole-take
+synthesis of its CSV gives, the background source, the live figures, and the host's take
+synthesis on a thread (progress, cancel, errors)."""
+
+import threading
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from mocap_core import (BackgroundSource, BoneMap, LiveEnded, LiveSession, LiveStats, Mounting,
+                        PoseSynthesis, ReplaySource, Retargeter, RigRest, SensorLayout,
+                        TakeSynthesis, armature_bones, build_database, fit_package,
+                        read_sensor_csv, read_take, save_model, load_model, simulate_readings,
+                        synthesis_of, write_sensor_csv)
+from mocap_core import quat
+from mocap_core.data import cmu_index
+
+
+class Clock:
+    """A settable clock, s."""
+
+    def __init__(self):
+        self.now = 100.0
+
+    def __call__(self):
+        return self.now
+
+
+@pytest.fixture(scope="module")
+def model_files(tmp_path_factory):
+    """A knn model of the 2 shortest embedded takes and a sensor CSV of the 3rd."""
+    folder = tmp_path_factory.mktemp("live-model")
+    takes = [info.path for info in sorted(cmu_index(), key=lambda info: info.frames)[:3]]
+    save_model(folder / "model.npz", fit_package("knn", build_database(takes[:2],
+                                                                       progress=False)))
+    motion, _ = read_take(takes[2])
+    layout = SensorLayout.default()
+    frames = simulate_readings(motion, layout, seed=1, fps=60.0)
+    write_sensor_csv(folder / "take.csv", np.arange(len(frames)) / 60.0, frames, layout.names)
+    return SimpleNamespace(model=folder / "model.npz", csv=folder / "take.csv")
+
+
+class Rig:
+    """A stand-in rig handle: ``require()`` gives ``target`` until :meth:`delete`."""
+
+    def __init__(self, name="Rig"):
+        self.name = name
+        self.target = SimpleNamespace(name=name)
+        self.deleted = False
+
+    def resolve(self):
+        return None if self.deleted else self.target
+
+    def require(self):
+        if self.deleted:
+            raise LiveEnded(f"the armature {self.name!r} was deleted")
+        return self.target
+
+    def delete(self):
+        self.deleted = True
+
+
+class Writer:
+    """A stand-in pose writer: keeps what it was given."""
+
+    def __init__(self):
+        self.writes = []
+
+    def write(self, obj, rotations, location=None):
+        self.writes.append((obj, np.array(rotations), location))
+
+
+def model_rig(package):
+    """The model's own skeleton as a rig's rest arrays (bones named after the joints)."""
+    skeleton = package.skeleton
+    heads, tails = armature_bones(skeleton, package.rest_root_position)
+    rest = quat.identity((skeleton.n_joints,))
+    return RigRest(skeleton.names, skeleton.parents, rest, rest, quat.identity(), heads,
+                   np.linalg.norm(tails - heads, axis=1))
+
+
+@pytest.fixture
+def live(model_files):
+    package = load_model(model_files.model)
+    clock, rig, writers, setups = Clock(), Rig(), [], []
+    retargeter = Retargeter(package.skeleton, package.joint_names,
+                            BoneMap.identity(package.joint_names), model_rig(package))
+
+    def setup(obj):
+        setups.append(obj.name)
+        writers.append(Writer())
+        return retargeter, writers[-1]
+
+    source = ReplaySource(str(model_files.csv), layout=package.layout, realtime=True,
+                          clock=clock)
+    session = LiveSession(source, synthesis_of(package), rig, setup, clock=clock)
+    recording = read_sensor_csv(model_files.csv, layout=package.layout)
+    yield SimpleNamespace(package=package, clock=clock, rig=rig, writers=writers, setups=setups,
+                          session=session, retargeter=retargeter, recording=recording)
+    session.stop()
+
+
+def test_a_tick_writes_the_newest_frame_and_counts_the_ones_between(live):
+    s = live
+    s.session.start()
+    reference = s.package.model.synthesizer()
+    assert s.session.tick()  # frame 0 at the start
+    expected = s.retargeter.local_rotations(reference.step(s.recording.frames[0]))[0]
+    assert np.allclose(s.writers[-1].writes[-1][1], expected, atol=1e-12)
+    assert not s.session.tick()  # no new frame: nothing written
+    s.clock.now += 3 / 60.0  # three frames arrive; only the newest is shown
+    assert s.session.tick()
+    expected = s.retargeter.local_rotations(reference.step(s.recording.frames[3]))[0]
+    assert np.allclose(s.writers[-1].writes[-1][1], expected, atol=1e-12)
+    stats = s.session.stats
+    assert stats.frames_shown == 2 and stats.frames_skipped == 2 and stats.frames_seen == 4
+    assert len(s.writers[-1].writes) == 2 and s.writers[-1].writes[-1][2] is None
+
+
+def test_the_frame_rate_needs_a_window_of_ticks():
+    stats = LiveStats()
+    stats.count(100.0, 100.0)
+    stats.count(100.017, 100.017)
+    assert stats.rate_hz is None  # two frames 17 ms apart give no rate, not 60
+    for k in range(2, 62):
+        stats.count(100.0 + k / 60.0, 100.0 + k / 60.0 + 0.001)
+    assert stats.rate_hz == pytest.approx(60.0, rel=0.01)
+    assert stats.tick_ms == pytest.approx(1.0, abs=0.01) and stats.tick_max_ms >= 1.0
+
+
+def test_the_take_is_recorded_on_its_own_thread_as_a_whole_take_synthesis_gives_it(
+        live, tmp_path):
+    s = live
+    s.session.start()
+    s.session.tick()
+    recorder = s.session.start_recording(tmp_path / "take.csv", "LiveTake", scene_fps=60.0,
+                                         start_frame=10)
+    threads = set()
+    step = recorder._synthesis.step
+
+    def step_and_note(c):
+        threads.add(threading.current_thread())
+        return step(c)
+
+    recorder._synthesis.step = step_and_note
+    for _ in range(4):
+        s.clock.now += 2 / 60.0
+        s.session.tick()
+    assert recorder.n_frames == 8 and recorder.duration_s == pytest.approx(7 / 60.0, abs=1e-5)
+    take = s.session.stop_recording()
+    assert threads == {recorder._thread} and not recorder._thread.is_alive()
+    written = read_sensor_csv(tmp_path / "take.csv", layout=s.package.layout)
+    assert np.allclose(written.frames, s.recording.frames[1:9], atol=1e-6)
+    assert np.allclose(written.times, np.arange(8) / 60.0, atol=1e-6)
+    poses, roots = PoseSynthesis(s.package).run(written.frames)  # Bake of the take's CSV
+    expected = s.retargeter.local_rotations(poses)
+    assert np.all(np.abs(quat.dots(take.rotations, expected)) > 1 - 1e-6)
+    assert take.action_name == "LiveTake" and take.start_frame == 10 and take.scene_fps == 60.0
+    assert take.locations is None and roots is None and take.bone_names == s.retargeter.bone_names
+    assert take.csv_path == tmp_path / "take.csv" and len(take.times) == 8
+
+
+def test_recording_with_mounts_writes_them_beside_the_raw_csv(live, tmp_path):
+    s = live
+    from mocap_core import Mount, Mounts
+
+    spec = s.package.layout.sensors[0]
+    turned = quat.multiply(spec.rotation, quat.about_axis(np.array([1.0, 0, 0]), 0.5))
+    s.session.mounting = Mounting(s.package.layout, Mounts([Mount(spec.name, spec.bone,
+                                                                 tuple(turned), 1.0)]),
+                                  "the calibration")
+    s.session.start()
+    s.session.tick()
+    recorder = s.session.start_recording(tmp_path / "m.csv", "M", 60.0, 1)
+    s.clock.now += 2 / 60.0
+    s.session.tick()
+    s.session.stop_recording()
+    assert recorder.mounts_path == tmp_path / "m.mounts.json" and recorder.mounts_path.is_file()
+    written = read_sensor_csv(tmp_path / "m.csv", layout=s.package.layout)
+    assert np.allclose(written.frames, s.recording.frames[1:3], atol=1e-6)  # raw readings
+
+
+def test_a_deleted_rig_ends_the_tick_and_the_take_keeps_its_csv(live, tmp_path):
+    s = live
+    s.session.start()
+    s.session.tick()
+    s.session.start_recording(tmp_path / "lost.csv", "Lost", 60.0, 1)
+    s.clock.now += 2 / 60.0
+    s.session.tick()
+    s.rig.delete()
+    with pytest.raises(LiveEnded, match="the armature 'Rig' was deleted"):
+        s.session.tick()
+    with pytest.raises(LiveEnded, match="no action was keyed .*lost.csv"):
+        s.session.stop_recording()
+    assert (tmp_path / "lost.csv").is_file()
+
+
+def test_after_the_host_replaced_its_data_the_rig_is_set_up_again(live):
+    s = live
+    s.session.start()
+    s.session.tick()
+    s.session.rig_changed()  # what the add-on's undo_post / redo_post handler does
+    s.clock.now += 1 / 60.0 + 1e-5
+    assert s.session.tick() and s.setups == ["Rig", "Rig"] and len(s.writers) == 2
+
+
+def test_the_end_of_a_replay_ends_the_session(live):
+    s = live
+    s.session.start()
+    s.session.tick()
+    assert not s.session.ended
+    s.clock.now += 100.0
+    assert s.session.tick()  # the last frame
+    assert not s.session.tick() and s.session.ended
+    assert s.session.stats.frames_skipped == len(s.recording.frames) - 2
+
+
+def test_a_background_source_has_no_frames_until_made_and_raises_its_error(live, model_files):
+    go = threading.Event()
+
+    def make():
+        go.wait(30)
+        return ReplaySource(str(model_files.csv), layout=live.package.layout, realtime=False)
+
+    source = BackgroundSource(make, live.package.layout, 60.0).start()
+    assert not source.ready and source.latest_frame() is None and source.frames_after(-1) == []
+    assert not any(status.connected for status in source.status()) and not source.finished
+    go.set()
+    source._thread.join(30)
+    assert source.ready and source.latest_frame().index == len(live.recording.frames) - 1
+    source.stop()
+
+    def fail():
+        raise ValueError("take.bvh: line 3: bad channel count")
+
+    failing = BackgroundSource(fail, live.package.layout, 60.0).start()
+    failing._thread.join(30)
+    with pytest.raises(ValueError, match="take.bvh: line 3"):
+        failing.latest_frame()
+
+
+def test_a_take_synthesized_on_a_thread_is_the_step_loop_and_reports_its_progress(live):
+    frames = np.tile(live.recording.frames, (4, 1))
+    times = np.arange(len(frames)) / 60.0
+    synthesis = TakeSynthesis(live.package, lambda: (times, frames)).start()
+    synthesis.join(60)
+    assert synthesis.finished and synthesis.error is None and synthesis.fraction == 1.0
+    reference = live.package.model.synthesizer()
+    expected = np.array([reference.step(frame) for frame in frames])
+    assert np.allclose(synthesis.poses, expected, atol=1e-12)
+    assert np.array_equal(synthesis.times, times) and synthesis.root_positions is None
+
+
+def test_a_cancelled_or_failing_take_synthesis_says_so(live):
+    started = threading.Event()
+    hold = threading.Event()
+
+    def slow_take():
+        started.set()
+        hold.wait(30)
+        return np.arange(400) / 60.0, np.tile(live.recording.frames[:1], (400, 1))
+
+    synthesis = TakeSynthesis(live.package, slow_take).start()
+    started.wait(30)
+    canceller = threading.Thread(target=synthesis.cancel)
+    canceller.start()
+    hold.set()
+    canceller.join(30)
+    assert synthesis.finished and synthesis.cancelled and synthesis.poses is None
+
+    def broken():
+        raise ValueError("take.csv: line 7: 3 fields, expected 25")
+
+    failed = TakeSynthesis(live.package, broken).start()
+    failed.join(30)
+    assert failed.error == "take.csv: line 7: 3 fields, expected 25" and not failed.cancelled
+    empty = TakeSynthesis(live.package, lambda: ([], np.zeros((0, 24)))).start()
+    empty.join(30)
+    assert empty.error == "the take has no frames"
