@@ -10,15 +10,13 @@ import textwrap
 
 import bpy
 
-from ..mocap_core import DEFAULT_METHOD, METHODS, SensorLayout, WiiSource, mounts_path, \
-    strapping_words
+from ..mocap_core import (DEFAULT_METHOD, METHODS, SensorLayout, WiiSource, mounts_path,
+                          none_toggle, step_text, strapping_words)
 from . import keying, runtime
-from .calibration import step_text
 from .operators.common import (calibrated_rows, missing_model, missing_rig, missing_source,
                                source_key)
 from .operators.model import duration_text
 from .scene_setup import absolute, current_model
-from .training import none_toggle
 
 #: Width of a character of the interface font at a UI scale of 1, px (for wrapping; generous,
 #: since the font is proportional).

@@ -13,9 +13,8 @@ import bpy
 from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty,
                        FloatVectorProperty, IntProperty, PointerProperty, StringProperty)
 
-from ..mocap_core import DEFAULT_METHOD, METHODS, cmu_index
+from ..mocap_core import DEFAULT_METHOD, METHODS, cmu_index, none_toggle
 from . import runtime, scene_setup
-from .training import none_toggle
 
 
 #: The methods a model can be trained with (static: Blender must keep the item strings alive).

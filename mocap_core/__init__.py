@@ -23,7 +23,10 @@ The public API (what scripts and the Blender add-on use; everything else is inte
 - devices and mounts: the sources (:class:`WiiSource`, :class:`ReplaySource`,
   :class:`SimulatedSource`), :class:`SensorAssignment`, :class:`RemoteScan`,
   :class:`Mounts`, :class:`Mounting`, :func:`take_mounts`, :func:`apply_mounts`;
-- training time: :func:`speed_probe`, :func:`expected_seconds`.
+- calibration and training as a host runs them: :class:`CalibrationRun` (the guided routine,
+  polled), :class:`TrainingJob` (a child process, its progress per take, stage and epoch),
+  :func:`form_params`, :func:`speed_probe` and :func:`expected_seconds` (how long a training
+  takes here).
 
 Importing the package imports nothing (each name is loaded on first use), and every name above
 needs numpy only to import, so ``import mocap_core`` stays light inside Blender.
@@ -37,21 +40,22 @@ __version__ = "0.1.0"
 _EXPORTS = {
     "read_bvh": ".bvh", "write_bvh": ".bvh",
     "Motion": ".motion", "Skeleton": ".skeleton",
-    "SensorLayout": ".sensing.layout", "simulate_readings": ".sensing.simulation",
-    "simulation_named": ".sensing.simulators",
+    "SensorLayout": ".sensing.layout", "simulate_readings": ".sensing.ideal",
+    "simulation_named": ".sensing.catalogue",
     "read_sensor_csv": ".sensorfile", "write_sensor_csv": ".sensorfile",
     "Database": ".database", "load_database": ".database",
     "build_database": ".build", "read_take": ".build",
     "default_takes": ".data",
     "METHODS": ".methods.registry", "DEFAULT_METHOD": ".methods.registry",
     "create_model": ".methods.registry",
-    "fit_package": ".training",
+    "fit_package": ".training.fit",
     "ModelPackage": ".modelfile", "save_model": ".modelfile", "load_model": ".modelfile",
     "load_split": ".evaluation.takes", "split_take_paths": ".evaluation.takes",
     "load_test_takes": ".evaluation.takes",
     "evaluate_packages": ".evaluation.runner", "simulation_seeds": ".evaluation.runner",
     "format_comparison": ".evaluation.reports", "markdown_table": ".evaluation.reports",
-    "MocapError": ".errors",
+    "MocapError": ".errors", "guarded": ".errors",
+    "write_text": ".fileio", "replacing": ".fileio",
     # the add-on's shell: retargeting, the live path, devices, mounts, the bake's synthesis
     "BoneMap": ".retarget", "BoneMapError": ".retarget", "RigRest": ".retarget",
     "Retargeter": ".retarget", "armature_bones": ".retarget", "core_to_blender": ".retarget",
@@ -71,10 +75,14 @@ _EXPORTS = {
     "NO_MOUNTING": ".mounts", "take_mounts": ".mounts", "mounts_path": ".mounts",
     "apply_mounts": ".mounts",
     "cmu_index": ".data",
-    "calibrate": ".calibration", "guided_steps": ".calibration", "step_at": ".calibration",
-    "guided_routine": ".calibration", "routine_motion": ".calibration",
-    "turned_about_limbs": ".calibration", "strapping_words": ".calibration",
-    "speed_probe": ".training_estimate", "expected_seconds": ".training_estimate",
+    "calibrate": ".calibration.solver", "guided_steps": ".calibration.routine",
+    "step_at": ".calibration.routine", "guided_routine": ".calibration.routine",
+    "routine_motion": ".calibration.routine", "strapping_words": ".calibration.wording",
+    "turned_about_limbs": ".sensing.layout",
+    "CalibrationRun": ".calibration.run", "step_text": ".calibration.run",
+    "TrainingJob": ".training.progress", "stage_shares": ".training.progress",
+    "none_toggle": ".training.options", "form_params": ".training.options",
+    "speed_probe": ".training.estimate", "expected_seconds": ".training.estimate",
 }  # fmt: skip
 
 __all__ = sorted(_EXPORTS)

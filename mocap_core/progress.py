@@ -8,10 +8,16 @@ When the ``with`` block ends by an exception there is no final line (see :meth:`
 ``callback(done, total, item)`` is told about every step (and the start, with 0 done), for callers
 that show progress themselves (the Blender add-on); :func:`progress_for` reads a function's
 ``progress`` option (True, False or such a callable).
+
+A model's fit tells what it is doing through :func:`fit_step` (a network's epoch, the matcher),
+heard by whoever set a reporter with :func:`reporting_fit` around it (the training child, which
+passes it on to the add-on), and by nobody otherwise: a fit's signature stays the estimator's.
 """
 
+import contextvars
 import sys
 import time
+from contextlib import contextmanager
 
 _BAR_WIDTH = 30
 _REDRAW_INTERVAL_S = 0.1
@@ -98,6 +104,33 @@ def progress_for(option, total, label):
     if callable(option):
         return Progress(total, label, enabled=False, callback=option)
     return Progress(total, label, enabled=bool(option))
+
+
+_FIT_REPORTER = contextvars.ContextVar("fit_reporter", default=None)
+
+
+@contextmanager
+def reporting_fit(callback):
+    """Within the block, every :func:`fit_step` calls ``callback(what, done, total)``."""
+    token = _FIT_REPORTER.set(callback)
+    try:
+        yield
+    finally:
+        _FIT_REPORTER.reset(token)
+
+
+def fit_step(what, done=0, total=0):
+    """Tell the fit's reporter (if any) what the fit is doing: ``what`` (a short phrase, e.g.
+    "network 2 of 3, rotations: epoch 4 of 6") and ``done`` of ``total`` units of the whole fit
+    (0 of 0: no count)."""
+    callback = _FIT_REPORTER.get()
+    if callback is not None:
+        callback(what, int(done), int(total))
+
+
+def fit_reporting():
+    """True when a reporter hears :func:`fit_step` (a fit may skip making its words)."""
+    return _FIT_REPORTER.get() is not None
 
 
 def _is_terminal(stream):

@@ -25,7 +25,7 @@ Steps:
    sees tests, scripts or virtualenvs.
 5. The pretrained default model (``models/default_model.npz`` in the package): the core's
    default method trained on the embedded takes through the very path of the add-on's Train
-   Default Model (a :class:`~mocap_core.training_process.TrainingProcess` child), with fixed
+   Default Model (a :class:`~mocap_core.training.progress.TrainingJob` child), with fixed
    seeds and one BLAS thread, so a rebuild on the same machine writes the same bytes. Whatever
    the core's default is at build time is what ships: the model is never checked in. It is
    cached in ``out/extension-model/`` under a hash of everything it depends on (the core's
@@ -63,7 +63,7 @@ import zipfile
 from importlib.metadata import version as installed_version
 from pathlib import Path
 
-from mocap_core.fileio import write_text
+from mocap_core import write_text
 
 try:
     from packaging.requirements import Requirement
@@ -355,47 +355,46 @@ def model_key():
 
 def train_default_model(output):
     """Train the core's default method on the embedded takes into ``output`` through the
-    add-on's own training path (a :class:`TrainingProcess` child, one BLAS thread, the takes
-    named relative to the repository so no path of this machine lands in the file) ->
-    ``{stage: seconds}``. BuildError if the training fails."""
-    from mocap_core import DEFAULT_METHOD, default_takes
-    from mocap_core.training_process import STAGES, TrainingProcess, TrainingSpec
+    add-on's own training path (a TrainingJob child, one BLAS thread, the takes named relative
+    to the repository so no path of this machine lands in the file), printing its progress ->
+    ``{stage: seconds}`` (reading, fitting, saving). BuildError if the training fails."""
+    from mocap_core import DEFAULT_METHOD, TrainingJob, default_takes
 
     takes = [path.relative_to(REPO_ROOT).as_posix() for path in default_takes()]
-    spec = TrainingSpec(inputs=takes, method=DEFAULT_METHOD, output=str(output), seed=0)
-    print(f"training the default model ({DEFAULT_METHOD} on {len(takes)} embedded takes, "
-          "one thread: a few minutes)", flush=True)
+    print(f"training the default model ({DEFAULT_METHOD} on {len(takes)} embedded takes, one "
+          "BLAS thread: minutes)", flush=True)
     previous_dir, previous_env = os.getcwd(), dict(os.environ)
     os.chdir(REPO_ROOT)
     os.environ.update(SINGLE_THREADED)
     try:
-        job = TrainingProcess(spec)
+        job = TrainingJob(takes, DEFAULT_METHOD, {}, output, seed=0)
         job.start()
-        seconds, stage, started = {}, None, time.monotonic()
+        seconds, stage, started, shown = {}, None, time.monotonic(), ""
         while not job.finished:
             if job.stage != stage:
                 now = time.monotonic()
                 if stage is not None:
                     seconds[stage] = now - started
                 stage, started = job.stage, now
-                print(f"  {stage}", flush=True)
-            time.sleep(0.2)
-        if stage is not None and stage != STAGES[-1]:
-            seconds[stage] = time.monotonic() - started
+            text = job.poll()[2]
+            if text != shown and (":" not in text or "epoch" in text or text.endswith("takes")):
+                print(f"  {job.elapsed_s:6.0f} s  {text}", flush=True)
+            shown = text
+            time.sleep(0.5)
+        seconds[stage] = time.monotonic() - started
     finally:
         os.chdir(previous_dir)
         os.environ.clear()
         os.environ.update(previous_env)
     if job.error is not None:
         raise BuildError(f"training the default model failed: {job.error}")
-    return {name: round(value, 2) for name, value in seconds.items() if name != STAGES[-1]}
+    return {name: round(value, 2) for name, value in seconds.items() if name != "done"}
 
 
 def default_model(retrain=False):
     """``(model file, info dict)`` of the default model: from the cache when its key matches
     (and ``retrain`` is not set), else trained now and cached."""
-    from mocap_core import DEFAULT_METHOD, __version__
-    from mocap_core.training_estimate import speed_probe
+    from mocap_core import DEFAULT_METHOD, __version__, speed_probe
 
     key = model_key()
     cached, info_path = MODEL_CACHE / f"{key}.npz", MODEL_CACHE / f"{key}.json"

@@ -16,10 +16,9 @@ import time
 
 import bpy
 
-from ...mocap_core import (BackgroundSource, ReplaySource, SimulatedSource, WiiSource,
-                           guided_routine, routine_motion)
+from ...mocap_core import (BackgroundSource, CalibrationRun, ReplaySource, SimulatedSource,
+                           WiiSource, guided_routine, routine_motion)
 from .. import runtime
-from ..calibration import CalibrationRun
 from ..scene_setup import show_default_assignment
 from .common import (busy, existing_file, missing_model, missing_source, model_package,
                      poll_needs, push_undo, redraw_sidebar, reports_errors, sensor_assignment,

@@ -12,10 +12,10 @@ from pathlib import Path
 import bpy
 from bpy.props import StringProperty
 
-from ...mocap_core import DEFAULT_METHOD, default_takes, expected_seconds, speed_probe
+from ...mocap_core import (DEFAULT_METHOD, TrainingJob, default_takes, expected_seconds,
+                           form_params, speed_probe, stage_shares)
 from .. import runtime
 from ..scene_setup import absolute, show_model
-from ..training import TrainingJob, panel_params
 from .common import (UserError, model_package, push_undo, redraw_sidebar, reports_errors,
                      settings)
 
@@ -60,7 +60,7 @@ def panel_training_job(context, output_path):
         raise UserError("choose the training data first (a database .npz or a BVH folder)")
     fields = getattr(model.train_params, model.method)
     return TrainingJob(absolute(model.train_input), model.method,
-                       panel_params(model.method, fields), absolute(output_path),
+                       form_params(model.method, fields), absolute(output_path),
                        seed=model.seed)
 
 
@@ -85,8 +85,9 @@ def default_training_job(context):
     """A TrainingJob of :data:`DEFAULT_METHOD` (its default parameters) on the embedded CMU
     takes, writing :func:`default_model_path`."""
     model = settings(context).model
+    info = runtime.state.bundled_info or {}
     return TrainingJob(default_takes(), DEFAULT_METHOD, {}, default_model_path(model),
-                       seed=model.seed)
+                       seed=model.seed, shares=stage_shares(info.get("stage_seconds")))
 
 
 def default_training_estimate():

@@ -39,8 +39,11 @@ import numpy as np
 
 from ..poses import mean_pose, normalize_pose
 from .. import quat
-from .base import (STANDARDIZATION, Array, ArrayError, Estimator, columns_of, frames_of,
-                   nested_params, param, prefixed, standardization)
+from ..progress import fit_reporting, fit_step
+from .arrays import STANDARDIZATION, Array, ArrayError, prefixed
+from .estimator import Estimator
+from .numeric import columns_of, frames_of, standardization
+from .params import nested_params, param
 from .features import FeatureExtractor, take_ranges
 from .learned import PoseNetwork, fit_stage, stacked, stage_arrays
 from .matching import SMOOTHING, SMOOTHING_PASSES, STRIDE, WINDOW
@@ -123,12 +126,14 @@ class GuidedModel(Estimator):
         if database is None or not hasattr(database, "skeleton"):
             raise ValueError("guided trains on a motion database (its skeleton, root positions "
                              "and sensor layout), not on bare arrays")
+        fit_step("the matcher")
         self.parts_ = PartsModel(**(self.parts_params or {})).fit(data)
         self.c_mean_, self.c_scale_ = standardization(data.c)
         skeleton_joints = database.skeleton.subset_indices(self.joint_names_)
         order = np.argsort(skeleton_joints, kind="stable")  # the network's joint order
         root = np.flatnonzero(np.asarray(database.skeleton.parents)[skeleton_joints] < 0)
         self.root_joint_ = np.array([root[0] if len(root) else -1], dtype=np.int64)
+        fit_step("the simulated copies")
         readings = [data.c] + self._simulated_copies(database, data)
         x = np.concatenate([self.extractor().transform(c, data.take).astype(np.float32)
                             for c in readings])
@@ -158,7 +163,7 @@ class GuidedModel(Estimator):
         through its layout perturbed by the take's seed, cleaned as the database is."""
         from ..cleaning import clean_outliers
         from ..motion import Motion
-        from ..sensing.simulation import simulate_readings
+        from ..sensing.ideal import simulate_readings
 
         skeleton = database.skeleton
         columns = skeleton.subset_indices(self.joint_names_)
@@ -189,11 +194,13 @@ class GuidedModel(Estimator):
         stage1, stage2 = [], []
         for m in range(self.members):
             seed = self.seed + m
-            stage1.append(fit_stage(x, positions, seed=seed + 1, pooled_scale=True, **options))
+            stage1.append(fit_stage(x, positions, seed=seed + 1, pooled_scale=True,
+                                    progress=self._epochs(m, 0), **options))
             noise = np.random.default_rng(seed).normal(0.0, self.position_noise,
                                                        positions.shape)
             seen = np.concatenate([x, (positions + noise).astype(np.float32)], axis=1)
-            stage2.append(fit_stage(seen, target, seed=seed, **options))
+            stage2.append(fit_stage(seen, target, seed=seed, progress=self._epochs(m, 1),
+                                    **options))
             del seen
         back = columns_of(np.argsort(order))  # model joint j is network joint inverse[j]
         for net in stage2:
@@ -202,6 +209,16 @@ class GuidedModel(Estimator):
                 net[name] = net[name][back]
         for name, value in {**stacked("pos", stage1), **stacked("rot", stage2)}.items():
             setattr(self, name + "_", value)
+
+    def _epochs(self, member, stage):
+        """The ``progress(epoch)`` of network ``member``'s ``stage`` (0: positions, 1:
+        rotations) telling the fit's reporter (``progress.fit_step``), or None without one."""
+        if not fit_reporting():
+            return None
+        what = f"network {member + 1} of {self.members}, {('positions', 'rotations')[stage]}"
+        before, total = (2 * member + stage) * self.epochs, 2 * self.members * self.epochs
+        return lambda epoch: fit_step(f"{what}: epoch {epoch} of {self.epochs}",
+                                      before + epoch, total)
 
     def _restore(self):
         """The network of the arrays, checked against each other and the context."""

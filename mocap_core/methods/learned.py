@@ -19,12 +19,15 @@ every frame with the same dot products whether it is one frame (a live step) or 
 frames (offline synthesis), so both give the same numbers bit for bit.
 """
 
+import re
+import sys
 import warnings
+from contextlib import redirect_stdout
 
 import numpy as np
 
 from .. import quat
-from .base import Array
+from .arrays import Array
 
 #: Hidden layers of every network.
 HIDDEN_LAYERS = 2
@@ -33,7 +36,7 @@ MIN_SCALE = 1e-6
 
 
 def stage_arrays(stage, inputs, outputs):
-    """The :class:`~.base.Array` declarations of one stage's ensemble: ``<stage>_in_mean``,
+    """The :class:`~.arrays.Array` declarations of one stage's ensemble: ``<stage>_in_mean``,
     ``<stage>_in_scale`` ``(M, inputs)``, the layers ``<stage>_w1 (M, inputs, H)``, ``_b1 (M,
     H)``, ``_w2 (M, H, H)``, ``_b2``, ``_w3 (M, H, outputs)``, ``_b3``, and ``<stage>_out_mean``,
     ``<stage>_out_scale`` ``(M, outputs)``; ``inputs`` and ``outputs`` are shape symbols."""
@@ -48,14 +51,44 @@ def stage_arrays(stage, inputs, outputs):
     return arrays
 
 
-def fit_stage(x, y, hidden, alpha, epochs, batch, learning_rate, seed, pooled_scale=False):
+class EpochLines:
+    """A text stream standing in for stdout during a network's fit: the lines
+    ``MLPRegressor(verbose=True)`` prints at the end of each epoch ("Iteration 3, loss = ...")
+    call ``progress(epoch)``; every other line goes on to ``stream``."""
+
+    EPOCH = re.compile(r"^Iteration (\d+), loss = ")
+
+    def __init__(self, progress, stream):
+        self.progress = progress
+        self.stream = stream
+        self._partial = ""
+
+    def write(self, text):
+        self._partial += text
+        *lines, self._partial = self._partial.split("\n")
+        for line in lines:
+            match = self.EPOCH.match(line)
+            if match:
+                self.progress(int(match.group(1)))
+            else:
+                self.stream.write(line + "\n")
+        return len(text)
+
+    def flush(self):
+        self.stream.flush()
+
+
+def fit_stage(x, y, hidden, alpha, epochs, batch, learning_rate, seed, pooled_scale=False,
+              progress=None):
     """One network's arrays for ``x (n, in) float32 -> y (n, out)``: ``{"in_mean", "in_scale"
     (in,), "w1", "b1", ..., "out_mean", "out_scale" (out,)}`` float32.
 
     scikit-learn's ``MLPRegressor`` (``HIDDEN_LAYERS`` ReLU layers of ``hidden`` units, Adam with
     ``learning_rate``, L2 penalty ``alpha``, mini-batches of ``batch`` rows, exactly ``epochs``
     passes, random state ``seed``) on the z-scored columns of ``x`` and ``y``; with
-    ``pooled_scale`` every output column shares one scale (the positions: metres alike)."""
+    ``pooled_scale`` every output column shares one scale (the positions: metres alike).
+    ``progress(epoch)`` (optional) is called after each epoch (scikit-learn's own epoch lines,
+    read through :class:`EpochLines`; the numbers are the same with or without it)."""
     from sklearn.exceptions import ConvergenceWarning
     from sklearn.neural_network import MLPRegressor
 
@@ -66,8 +99,10 @@ def fit_stage(x, y, hidden, alpha, epochs, batch, learning_rate, seed, pooled_sc
     net = MLPRegressor(hidden_layer_sizes=(int(hidden),) * HIDDEN_LAYERS, alpha=alpha,
                        batch_size=int(batch), learning_rate_init=learning_rate,
                        max_iter=int(epochs), shuffle=True, random_state=int(seed),
-                       early_stopping=False, n_iter_no_change=int(epochs) + 1, tol=0.0)
-    with warnings.catch_warnings():
+                       early_stopping=False, n_iter_no_change=int(epochs) + 1, tol=0.0,
+                       verbose=progress is not None)
+    with warnings.catch_warnings(), redirect_stdout(
+            EpochLines(progress, sys.stdout) if progress is not None else sys.stdout):
         warnings.simplefilter("ignore", ConvergenceWarning)  # a fixed number of epochs
         net.fit(((x - in_mean) / in_scale).astype(np.float32),
                 ((y - out_mean) / out_scale).astype(np.float32))

@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-#: The training's stages whose time is scaled by each probe (``training_process.STAGES``).
+#: The training's stages whose time is scaled by each probe (``training.job.STAGES``).
 READING_STAGE = "reading data"
 FITTING_STAGE = "fitting the model"
 #: The probe's take (the shortest embedded one) and its repeats (the fastest counts).

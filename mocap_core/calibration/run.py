@@ -1,12 +1,11 @@
-"""A guided mounting calibration as a plain class (no operator code, no Blender data).
+"""A guided calibration run, as a host program (the Blender add-on) polls it from a timer.
 
-:class:`CalibrationRun` is what the Calibrate operator polls from a timer: it starts a sensor
-source, waits until every sensor reads, then walks the user through the routine's steps
-(``mocap_core.calibration.guided_steps``: a countdown that names each pose, its instruction,
-the seconds left) while it collects the frames, and at the end solves every sensor's mounting
-with the core's ``calibrate``. A recorded routine (a sensor file) is solved at once, without
-the countdown. Everything here is runtime state; the operator copies the mounts it found into
-the sensor rows.
+:class:`CalibrationRun` starts a sensor source, waits until every sensor reads, then walks the
+user through the routine's steps (:func:`~.routine.guided_steps`: a countdown that names each
+pose, its instruction, the seconds left) while it collects the frames, and at the end solves
+every sensor's mounting with :func:`~.solver.calibrate`. A recorded routine (a sensor file) is
+solved at once, without the countdown. :func:`step_text` is what a panel says meanwhile. The
+host copies the mounts found into its own settings.
 """
 
 import math
@@ -14,7 +13,9 @@ import time
 
 import numpy as np
 
-from ..mocap_core import MocapError, calibrate, guided_steps, step_at
+from ..errors import MocapError
+from .routine import guided_steps, step_at
+from .solver import calibrate
 
 #: Errors that end a run with a message (a source that cannot be made or read, a recording
 #: without usable still phases) rather than a traceback.
@@ -37,7 +38,7 @@ class CalibrationRun:
 
     ``state`` is ``"waiting"`` (the source is being prepared, or a sensor has no reading yet),
     ``"running"`` (a step of :attr:`steps` under way), ``"done"`` (:attr:`result` is the core's
-    :class:`~mocap_core.calibration.CalibrationResult`), ``"failed"`` (:attr:`error` says why)
+    :class:`~.solver.CalibrationResult`), ``"failed"`` (:attr:`error` says why)
     or ``"cancelled"``.
     """
 
@@ -83,7 +84,7 @@ class CalibrationRun:
 
     @property
     def step(self):
-        """The :class:`~mocap_core.calibration.Step` under way, or None while waiting."""
+        """The :class:`~.routine.Step` under way, or None while waiting."""
         return step_at(self.steps, self.elapsed_s) if self.state == "running" else None
 
     @property
@@ -156,7 +157,7 @@ class CalibrationRun:
 
 
 def step_text(run):
-    """What the Source panel says during ``run``: ``(title, details)``, the title naming the
+    """What a panel says during ``run``: ``(title, details)``, the title naming the
     step and its pose, the details the seconds left and what to do (each a line to wrap)."""
     if run.state == "waiting":
         if run.preparing:
