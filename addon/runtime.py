@@ -9,6 +9,8 @@ import json
 import os
 from pathlib import Path
 
+import bpy
+
 from ..mocap_core import load_model
 
 #: The extension's folder (the repository in a checkout): the package of ``addon/``.
@@ -64,6 +66,7 @@ class RuntimeState:
         self.bundled_model = None
         self.bundled_info = None
         self._models = {}
+        self._timers = []
 
     @property
     def scanning(self):
@@ -92,6 +95,20 @@ class RuntimeState:
         for drawing and polls)."""
         cached = self._models.get(os.path.abspath(path)) if path else None
         return None if cached is None else cached[1]
+
+    def start_timer(self, function, first_interval):
+        """Register ``function`` as a ``bpy.app.timers`` timer (polling background work), kept
+        so that :meth:`shutdown` can remove it if it is still registered."""
+        self._timers = [timer for timer in self._timers if bpy.app.timers.is_registered(timer)]
+        self._timers.append(function)
+        bpy.app.timers.register(function, first_interval=first_interval)
+
+    def stop_timers(self):
+        """Remove the timers :meth:`start_timer` registered that still run."""
+        for timer in self._timers:
+            if bpy.app.timers.is_registered(timer):
+                bpy.app.timers.unregister(timer)
+        self._timers = []
 
     def find_bundled_model(self):
         """Look for the extension's pretrained model (once, at register; a checkout has none
@@ -148,7 +165,7 @@ class RuntimeState:
     def shutdown(self):
         """Stop a running scan, training, bake and calibration, forget the last run, the
         scan's findings, the sensors' status, the messages and loaded models (the live session
-        is ended first by ``operators.live.end_live``)."""
+        is ended first by ``operators.live.end_live``) and their timers."""
         self.cancel_training()
         self.cancel_bake()
         if self.scan is not None:
@@ -161,6 +178,7 @@ class RuntimeState:
         self.status_shown_at = 0.0
         self.training_estimate_s = None
         self._models.clear()
+        self.stop_timers()
 
 
 state = RuntimeState()

@@ -156,17 +156,22 @@ def leg_length(skeleton):
 
 
 def rig_leg_length(rig, bone_map):
-    """The rig's leg length, in its units: the lengths of the bones ``bone_map`` puts the
-    model's thigh and shin joints (:data:`LEG_JOINTS`) on; 0 if either is not mapped."""
-    inverse = {bone: joint for joint, bone in bone_map.mapping.items()}
-    lengths = {}
-    for bone, joint in inverse.items():
-        if bone in rig.bone_names:
-            lengths[joint] = rig.lengths[rig.index(bone)]
-    found = [next((length for joint, length in lengths.items()
-                   if resolve_bone([joint], name) is not None), 0.0)
-             for name in LEG_JOINTS[:2]]
-    return float(sum(found)) if all(length > MIN_LEG for length in found) else 0.0
+    """The rig's leg length, in its units: from the rest head of the bone ``bone_map`` puts the
+    model's thigh joint on to its shin's and on to its foot's (:data:`LEG_JOINTS`), as the
+    skeleton's is measured between its joints; with the foot not mapped, the thigh's and the
+    shin's bone lengths. 0 if the thigh or the shin is not mapped."""
+    heads = []
+    for name in LEG_JOINTS:
+        joint = resolve_bone(list(bone_map.mapping), name)
+        bone = None if joint is None else bone_map.mapping[list(bone_map.mapping)[joint]]
+        heads.append(rig.index(bone) if bone in rig.bone_names else None)
+    thigh, shin, foot = heads
+    if thigh is None or shin is None:
+        return 0.0
+    if foot is None:
+        return float(rig.lengths[thigh] + rig.lengths[shin])
+    return float(np.linalg.norm(rig.heads[shin] - rig.heads[thigh])
+                 + np.linalg.norm(rig.heads[foot] - rig.heads[shin]))
 
 
 class Retargeter:

@@ -11,10 +11,11 @@
 Steps:
 1. Resolve: for every platform of :data:`PLATFORMS` and Python of :data:`PYTHONS`, pip's own
    resolver (``pip install --dry-run --report``, one call per platform and Python: mixing
-   platforms in one call silently picks the wrong one) over :data:`REQUIREMENTS`, the add-on's
-   real needs, with numpy pinned to the numpy Blender ships for that Python
-   (:data:`BLENDER_NUMPY`): the resolution fails if a bundled package cannot run on Blender's
-   numpy. The bundle is the dependency closure of :data:`REQUIREMENTS` in that resolution, its
+   platforms in one call silently picks the wrong one) over that Python's
+   :data:`REQUIREMENTS`, the add-on's real needs, with numpy pinned to the oldest numpy a
+   Blender ships for that Python (:data:`BLENDER_NUMPY`): the resolution fails if a bundled
+   package cannot run on Blender's numpy. The bundle is the dependency closure of those
+   requirements in that resolution, its
    markers evaluated for the target platform (pip evaluates them for the machine it runs on),
    without numpy (Blender's own stays the one imported). Never a hand-written list.
 2. Fetch: ``pip download --no-deps`` of exactly the resolved files into ``wheels/``.
@@ -75,15 +76,19 @@ except ImportError:  # pip always carries a copy
 REPO_ROOT = Path(__file__).resolve().parents[1]
 MANIFEST = "blender_manifest.toml"
 
-#: What the add-on itself imports besides numpy (pinned); their dependencies come from pip.
-REQUIREMENTS = ("scipy==1.17.1", "scikit-learn==1.9.1", "hidapi==0.15.0")
+#: What the add-on itself imports besides numpy, per Python (pinned); their dependencies come
+#: from pip. Python 3.11 serves Blender 4.2 LTS, whose numpy 1.24.3 the newest scipy (1.16 on
+#: needs numpy 1.25.2) no longer runs on: scipy 1.15.3 there.
+REQUIREMENTS = {"3.11": ("scipy==1.15.3", "scikit-learn==1.9.1", "hidapi==0.15.0"),
+                "3.13": ("scipy==1.17.1", "scikit-learn==1.9.1", "hidapi==0.15.0"),
+                "3.14": ("scipy==1.17.1", "scikit-learn==1.9.1", "hidapi==0.15.0")}
 
 #: Python of the supported Blenders -> the oldest numpy a Blender ships with it (never bundled;
-#: the resolution must accept it). 3.11: blender.org's Blender 4.2 to 5.0 (numpy 1.26.4);
-#: 3.13: blender.org's 5.1 to 5.3 (numpy 2.3) and distribution builds such as Debian's
-#: Blender 4.3 (numpy 2.2.4); 3.14: distribution builds such as Debian unstable's Blender 5.2.2
-#: (numpy 2.4.6).
-BLENDER_NUMPY = {"3.11": "1.26.4", "3.13": "2.2.4", "3.14": "2.4.6"}
+#: the resolution must accept it). 3.11: blender.org's Blender 4.2 LTS (numpy 1.24.3) to 5.0
+#: (1.26.4); 3.13: blender.org's 5.1 to 5.3 (numpy 2.3.4) and distribution builds such as
+#: Debian's Blender 4.3 (numpy 2.2.4); 3.14: distribution builds such as Debian unstable's
+#: Blender 5.2.2 (numpy 2.4.6).
+BLENDER_NUMPY = {"3.11": "1.24.3", "3.13": "2.2.4", "3.14": "2.4.6"}
 PYTHONS = tuple(BLENDER_NUMPY)
 
 #: Blender platform -> pip ``--platform`` tags, most compatible first.
@@ -188,9 +193,11 @@ def _run_pip(arguments, what):
     return result
 
 
-def pip_resolution(platform, python, requirements=REQUIREMENTS):
-    """pip's resolution of ``requirements`` for ``platform`` and ``python``, numpy pinned to
-    Blender's: ``{canonical name: (version, wheel file name, requires_dist list)}``."""
+def pip_resolution(platform, python, requirements=None):
+    """pip's resolution of ``requirements`` (default: ``python``'s :data:`REQUIREMENTS`) for
+    ``platform`` and ``python``, numpy pinned to Blender's: ``{canonical name: (version, wheel
+    file name, requires_dist list)}``."""
+    requirements = REQUIREMENTS[python] if requirements is None else requirements
     with tempfile.TemporaryDirectory(prefix="mocap-resolve-") as folder:
         report = Path(folder) / "report.json"
         _run_pip(["install", "--quiet", "--dry-run", "--ignore-installed", "--report", str(report),
@@ -212,10 +219,12 @@ def marker_environment(platform, python):
             "platform_python_implementation": "CPython", "extra": ""}
 
 
-def bundle_closure(resolution, platform, python, requirements=REQUIREMENTS):
-    """The wheel files to bundle: every package reachable from ``requirements`` through the
-    resolved packages' dependencies that apply on ``platform`` / ``python`` (no extras), minus
-    :data:`BLENDER_PROVIDED`. BuildError if a dependency that applies there is not resolved."""
+def bundle_closure(resolution, platform, python, requirements=None):
+    """The wheel files to bundle: every package reachable from ``requirements`` (default:
+    ``python``'s :data:`REQUIREMENTS`) through the resolved packages' dependencies that apply on
+    ``platform`` / ``python`` (no extras), minus :data:`BLENDER_PROVIDED`. BuildError if a
+    dependency that applies there is not resolved."""
+    requirements = REQUIREMENTS[python] if requirements is None else requirements
     environment = marker_environment(platform, python)
     pending = [canonicalize_name(Requirement(r).name) for r in requirements]
     seen = set()

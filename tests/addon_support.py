@@ -98,6 +98,9 @@ class PanelRecorder:
         self.drawn.append(idname)
         return self.operator_properties[-1]
 
+    def template_icon(self, icon_value=0, scale=1.0):
+        self.drawn.append(("icon", icon_value))
+
     def label(self, text="", **kwargs):
         self.labels.append(text)
         self.drawn.append(text)

@@ -1,5 +1,10 @@
-"""The Bake operator and the train-in-the-background job, through the registered add-on."""
+"""The Bake operator through the registered add-on: the take synthesized on a thread while the
+modal operator watches, keys on whole scene frames (resampled, or the scene set to the take's
+rate), the frame range and the active action set, Esc cancelling with nothing keyed; the Source
+panel's simulated take baked; the rig operators."""
 
+import time
+import types
 from types import SimpleNamespace
 
 import numpy as np
@@ -8,15 +13,16 @@ import pytest
 bpy = pytest.importorskip("bpy")  # without bpy the add-on tests are skipped
 
 from addon_support import remove_addon_temp_dir  # noqa: F401  (session fixture)
-from addon_support import cmu_rig, empty_scene, import_addon, shortest_takes, small_model_files, \
-    temp_dir
+from addon_support import cmu_rig, empty_scene, import_addon, small_model_files, temp_dir
 
 addon = import_addon()
-from lowcost_mocap.addon import bake, keying, rig, runtime  # noqa: E402
-from lowcost_mocap.addon.operators import model as model_operators  # noqa: E402
-from lowcost_mocap.addon.training import TrainingJob  # noqa: E402
-from lowcost_mocap.mocap_core import load_model  # noqa: E402
-from lowcost_mocap.mocap_core.sensorfile import read_sensor_csv  # noqa: E402
+from lowcost_mocap.addon import keying, rig, runtime  # noqa: E402
+from lowcost_mocap.addon.operators import bake as bake_operators  # noqa: E402
+from lowcost_mocap.mocap_core import (BoneMap, load_model, quat, read_sensor_csv,  # noqa: E402
+                                      read_take, simulate_readings)
+
+BAKE = bake_operators.LOWCOST_MOCAP_OT_bake
+TIMER = SimpleNamespace(type='TIMER')
 
 
 @pytest.fixture
@@ -24,41 +30,132 @@ def registered():
     empty_scene()
     addon.register()
     yield bpy.context.scene.lowcost_mocap
+    runtime.state.cancel_bake()
     addon.unregister()
 
 
-def test_bake_operator_keys_the_synthesized_take_on_the_mapped_bones(registered):
+@pytest.fixture
+def baking(registered):
+    """The add-on with the small model, a Mixamo-named rig and the small take to bake."""
     model_path, csv_path, _ = small_model_files()
-    obj = cmu_rig("Hero")
     registered.model.filepath = str(model_path)
+    obj = cmu_rig("Hero")
     registered.rig.armature = obj
-    assert bpy.ops.lowcost_mocap.load_model() == {'FINISHED'}
-    registered.rig.bone_map["LeftLeg"].bone = ""  # the user unmapped one joint
+    registered.bake.input = 'FILE'
     registered.bake.sensor_file = str(csv_path)
     registered.bake.action_name = "Baked"
-    assert bpy.ops.lowcost_mocap.bake() == {'FINISHED'}
+    return SimpleNamespace(settings=registered, obj=obj, package=load_model(model_path),
+                           csv_path=csv_path)
+
+
+def stand_in():
+    """What ``self`` of the running Bake operator holds (modal() is never called in background
+    mode, so the tests call it), its methods bound to it."""
+    operator = SimpleNamespace(_run=runtime.state.bake, _timer=None, _started=time.monotonic(),
+                               _note="", reports=[])
+    operator.report = lambda kind, text: operator.reports.append((kind, text))
+    for name in ("cancel", "_finish", "_end"):
+        setattr(operator, name, types.MethodType(getattr(BAKE, name), operator))
+    return operator
+
+
+def run_bake(timeout=60.0):
+    """Start Bake and drive its modal with TIMER events until it ends -> (result, operator)."""
+    assert bpy.ops.lowcost_mocap.bake() == {'RUNNING_MODAL'}
+    operator = stand_in()
+    deadline = time.monotonic() + timeout
+    while (result := BAKE.modal(operator, bpy.context, TIMER)) == {'PASS_THROUGH'}:
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    return result, operator
+
+
+def expected_rotations(package, obj, bone_map, frames):
+    retargeter = rig.retargeter_for(obj, package, bone_map)
+    poses = package.model.synthesizer().run(frames)
+    return retargeter, quat.make_continuous(retargeter.local_rotations(poses))
+
+
+def test_bake_keys_whole_scene_frames_sets_the_range_and_the_active_action(baking):
+    scene = bpy.context.scene
+    scene.frame_start = 5
+    baking.settings.rig.bone_map["LeftLeg"].bone = ""  # the user unmapped one joint
+    result, operator = run_bake()
+    assert result == {'FINISHED'} and runtime.state.bake is None
     action = bpy.data.actions["Baked"]
-    package = load_model(model_path)
-    bone_map = rig.BoneMap({i.name: i.bone for i in registered.rig.bone_map})
-    assert "LeftLeg" not in bone_map.mapping and len(bone_map) == len(package.joint_names) - 1
-    retargeter = bake.retargeter_for(obj, package, bone_map)
-    recording = read_sensor_csv(csv_path, layout=package.layout)
-    expected = retargeter.local_rotations(package.model.synthesizer().run(recording.frames))
+    assert baking.obj.animation_data.action == action  # the armature's active action
+    assert action[keying.TAKE_PROPERTY]
+    recording = read_sensor_csv(baking.csv_path, layout=baking.package.layout)
+    bone_map = BoneMap({i.name: i.bone for i in baking.settings.rig.bone_map})
+    retargeter, expected = expected_rotations(baking.package, baking.obj, bone_map,
+                                              recording.frames)
     keyed = {fc.data_path for fc in keying.action_fcurves(action)}
     assert keyed == {keying.rotation_path(name) for name in retargeter.bone_names}
-    assert keying.rotation_path("mixamorig:LeftLeg") not in keyed
+    n = len(recording.frames)
+    covered = int(np.floor((recording.times[-1] - recording.times[0]) * 24.0 + 1e-6)) + 1
     for b, name in enumerate(retargeter.bone_names):
-        _, values = keying.read_rotation_keys(action, name)
-        assert np.all(np.abs(np.sum(values * expected[:, b], axis=-1)) > 1 - 1e-5)
+        frames, values = keying.read_rotation_keys(action, name)
+        assert np.array_equal(frames, 5 + np.arange(covered))  # every whole frame of 24 fps
+        # every 2nd scene frame is on a 60 Hz sample (2 / 24 s = 5 / 60 s): that sample
+        assert np.all(np.abs(np.sum(values[::2] * expected[::5, b], axis=-1)) > 1 - 1e-5)
+    assert (scene.frame_start, scene.frame_end) == (5, 5 + covered - 1) and n > covered
+    assert operator.reports[-1][0] == {'INFO'} and "Baked" in operator.reports[-1][1]
 
 
-def test_bake_operator_names_a_missing_sensor_file(registered):
+def test_bake_at_the_takes_rate_sets_the_scene_to_it_and_keys_every_sensor_frame(baking):
+    baking.settings.bake.timing = 'TAKE'
+    baking.settings.bake.set_range = False
+    scene = bpy.context.scene
+    assert run_bake()[0] == {'FINISHED'}
+    assert (scene.render.fps, scene.render.fps_base) == (60, 1.0)
+    assert (scene.frame_start, scene.frame_end) == (1, 250)  # left as it was
+    recording = read_sensor_csv(baking.csv_path, layout=baking.package.layout)
+    frames, _ = keying.read_rotation_keys(bpy.data.actions["Baked"], "mixamorig:LeftArm")
+    assert np.array_equal(frames, 1 + np.arange(len(recording.frames)))
+
+
+def test_esc_cancels_the_bake_and_keys_nothing(baking):
+    assert bpy.ops.lowcost_mocap.bake() == {'RUNNING_MODAL'}
+    operator = stand_in()
+    assert not bpy.ops.lowcost_mocap.bake.poll()  # one bake at a time; Live waits too
+    assert not bpy.ops.lowcost_mocap.live.poll()
+    assert BAKE.modal(operator, bpy.context, SimpleNamespace(type='ESC')) == {'CANCELLED'}
+    assert runtime.state.bake is None and "Baked" not in bpy.data.actions
+    assert runtime.state.bake_status == "bake cancelled (Esc): nothing was keyed"
+    assert operator._run.finished and bpy.ops.lowcost_mocap.bake.poll()
+
+
+def test_the_source_panels_simulated_take_is_baked(baking):
+    source = baking.settings.source
+    _, _, bvh_path = small_model_files()
+    source.kind, source.take, source.bvh_file, source.seed = 'SIMULATED', 'FILE', \
+        str(bvh_path), 4
+    baking.settings.bake.input = 'SOURCE'
+    baking.settings.bake.timing = 'TAKE'
+    assert run_bake()[0] == {'FINISHED'}
+    motion, _ = read_take(bvh_path)
+    frames = simulate_readings(motion, baking.package.layout, seed=4, fps=baking.package.fps)
+    retargeter, expected = expected_rotations(
+        baking.package, baking.obj, BoneMap({i.name: i.bone for i in
+                                             baking.settings.rig.bone_map}), frames)
+    keys, values = keying.read_rotation_keys(bpy.data.actions["Baked"], retargeter.bone_names[0])
+    assert len(keys) == len(frames)
+    assert np.all(np.abs(np.sum(values * expected[:, 0], axis=-1)) > 1 - 1e-5)
+
+
+def test_bake_names_a_missing_sensor_file_and_says_what_is_missing(registered):
     registered.model.filepath = str(small_model_files()[0])
+    with pytest.raises(RuntimeError, match="Choose the armature to drive"):
+        bpy.ops.lowcost_mocap.bake()
     registered.rig.armature = cmu_rig("Hero")
-    bpy.ops.lowcost_mocap.load_model()
+    registered.source.kind = 'WII'
+    with pytest.raises(RuntimeError, match="Wii Remotes are live only"):
+        bpy.ops.lowcost_mocap.bake()
+    registered.bake.input = 'FILE'
     registered.bake.sensor_file = str(temp_dir() / "missing.csv")
     with pytest.raises(RuntimeError, match="sensor file not found: .*missing.csv"):
         bpy.ops.lowcost_mocap.bake()
+    assert runtime.state.bake is None
 
 
 def test_create_armature_operator_maps_every_joint(registered):
@@ -71,39 +168,6 @@ def test_create_armature_operator_maps_every_joint(registered):
         j: j for j in package.joint_names}
 
 
-def test_training_runs_in_the_background_and_the_modal_operator_loads_the_result(registered):
-    output = temp_dir() / "trained.npz"
-    registered.model.train_input = str(shortest_takes(1)[0])
-    registered.model.method = 'knn'
-    registered.model.train_params.knn.n_neighbors = 3
-    job = model_operators.start_training(bpy.context, str(output))
-    assert runtime.state.training is job and not model_operators.LOWCOST_MOCAP_OT_train_model.poll(
-        bpy.context)
-    job.join(120)
-    operator = SimpleNamespace(_timer=None, _job=job, report=lambda *args: None)
-    context = SimpleNamespace(scene=bpy.context.scene, window_manager=SimpleNamespace(
-        windows=[], event_timer_remove=lambda timer: None))
-    event = SimpleNamespace(type='TIMER')
-    assert model_operators.LOWCOST_MOCAP_OT_train_model.modal(operator, context, event) == {'FINISHED'}
-    assert job.error is None and runtime.state.training is None
-    assert registered.model.filepath == str(output) and model_operators.LOWCOST_MOCAP_OT_train_model.poll(
-        bpy.context)
-    package = load_model(output)
-    assert package.method == "knn" and package.model.n_neighbors == 3
-    assert [row.name for row in registered.source.sensors] == list(package.layout.names)
-
-
-def test_a_failed_training_is_reported_not_raised(registered):
-    job = TrainingJob(temp_dir() / "no-such-folder", "knn", {}, temp_dir() / "never.npz")
-    runtime.state.training = job
-    job.start()
-    job.join(60)
-    assert model_operators.poll_training(bpy.context)
-    assert runtime.state.model_status.startswith("training failed:")
-    assert "no-such-folder" in runtime.state.model_status and runtime.state.training is None
-    assert not (temp_dir() / "never.npz").exists()
-
-
 def test_bone_map_preset_save_and_load_operators(registered):
     registered.model.filepath = str(small_model_files()[0])
     registered.rig.armature = cmu_rig("Hero")
@@ -112,7 +176,7 @@ def test_bone_map_preset_save_and_load_operators(registered):
     registered.rig.bone_map["Head"].bone = "mixamorig:Neck1"
     path = temp_dir() / "preset.json"
     assert bpy.ops.lowcost_mocap.bone_map_save(filepath=str(path)) == {'FINISHED'}
-    assert rig.BoneMap.load(path).mapping["Head"] == "mixamorig:Neck1"
+    assert BoneMap.load(path).mapping["Head"] == "mixamorig:Neck1"
     registered.rig.bone_map["Head"].bone = ""
     assert bpy.ops.lowcost_mocap.bone_map_load(filepath=str(path)) == {'FINISHED'}
     assert registered.rig.bone_map["Head"].bone == "mixamorig:Neck1"
@@ -136,6 +200,8 @@ def test_two_joints_on_one_bone_is_a_clear_error_never_a_silent_map(registered):
     assert "Head" in message and "Neck1" in message
     assert {item.name: item.bone for item in registered.rig.bone_map} == before  # untouched
     registered.rig.bone_map["Head"].bone = "mixamorig:Neck1"  # the same made in the panel
+    registered.source.kind = 'FILE'
+    registered.bake.input = 'FILE'
     registered.source.sensor_file = registered.bake.sensor_file = str(small_model_files()[1])
     attempts = (bpy.ops.lowcost_mocap.bake, bpy.ops.lowcost_mocap.live,
                 lambda: bpy.ops.lowcost_mocap.bone_map_save(filepath=str(temp_dir() / "never.json")))

@@ -1,8 +1,8 @@
-"""The live tick (LiveSession) against a real ReplaySource, recording on its own thread, the
-modal operator, and every way a session ends: Stop, Escape, the end of a replay, a failed tick,
-a deleted or replaced rig, a file load, undo (the rig is set up again)."""
+"""Live in Blender: the rig found again through undo, renames and deletion, the modal operator,
+and every way a session ends: Stop, Escape, the end of a replay (the take keyed on whole
+frames), a failed tick, a deleted or replaced rig, a file load; undo around a recorded take.
+(The session's own logic is tested without Blender: test_live_session.py.)"""
 
-import threading
 from types import SimpleNamespace
 
 import numpy as np
@@ -16,12 +16,12 @@ from addon_support import Clock, cmu_rig, empty_scene, import_addon, small_model
 
 addon = import_addon()
 
-from lowcost_mocap.addon import bake, keying, live, rig, runtime  # noqa: E402
+from lowcost_mocap.addon import keying, rig, runtime  # noqa: E402
 from lowcost_mocap.addon.operators import common  # noqa: E402
 from lowcost_mocap.addon.operators import live as live_operators  # noqa: E402
-from lowcost_mocap.mocap_core import load_model  # noqa: E402
-from lowcost_mocap.mocap_core.devices.sources import ReplaySource, SimulatedSource  # noqa: E402
-from lowcost_mocap.mocap_core.sensorfile import read_sensor_csv  # noqa: E402
+from lowcost_mocap.mocap_core import (BackgroundSource, BoneMap, LiveEnded, LiveSession,  # noqa
+                                      ReplaySource, SimulatedSource, load_model,
+                                      read_sensor_csv, synthesis_of)
 
 
 @pytest.fixture
@@ -30,11 +30,11 @@ def setup():
     model_path, csv_path, _ = small_model_files()
     package = load_model(model_path)
     obj = cmu_rig()
-    bone_map = rig.BoneMap.auto_fill(package.joint_names, [b.name for b in obj.data.bones])
+    bone_map = BoneMap.auto_fill(package.joint_names, [b.name for b in obj.data.bones])
     clock = Clock()
     source = ReplaySource(str(csv_path), layout=package.layout, realtime=True, clock=clock)
-    session = live.LiveSession(source, package.model, live.RigHandle(obj),
-                               live.rig_setup(package, bone_map), clock=clock)
+    session = LiveSession(source, synthesis_of(package), rig.RigHandle(obj),
+                          rig.rig_setup(package, bone_map), clock=clock)
     recording = read_sensor_csv(csv_path, layout=package.layout)
     return SimpleNamespace(package=package, obj=obj, clock=clock, session=session,
                            bone_map=bone_map, recording=recording, csv_path=csv_path)
@@ -44,72 +44,14 @@ def pose_of(obj, bone_names):
     return np.array([tuple(obj.pose.bones[b].rotation_quaternion) for b in bone_names])
 
 
-def test_tick_writes_the_newest_frame_and_skips_nothing_new(setup):
+def test_a_tick_writes_the_pose_onto_the_armature(setup):
     s = setup
     s.session.start()
-    reference = s.package.model.synthesizer()
+    assert s.session.tick()
     retargeter = s.session.retargeter
-    assert s.session.tick()  # frame 0 at start
-    expected = retargeter.local_rotations(reference.step(s.recording.frames[0]))[0]
+    expected = retargeter.local_rotations(s.package.model.synthesizer().step(
+        s.recording.frames[0]))[0]
     assert np.allclose(pose_of(s.obj, retargeter.bone_names), expected, atol=1e-6)
-    assert not s.session.tick()  # no new frame: nothing written
-    s.clock.now += 3 / 60.0  # three frames arrive; only the newest is shown
-    assert s.session.tick()
-    expected = retargeter.local_rotations(reference.step(s.recording.frames[3]))[0]
-    assert np.allclose(pose_of(s.obj, retargeter.bone_names), expected, atol=1e-6)
-    assert s.session.stats.frames_shown == 2 and s.session.stats.frames_skipped == 2
-    s.session.stop()
-
-
-def test_frame_rate_needs_a_window_of_ticks_and_tick_time_is_its_own_figure(setup):
-    s = setup
-    s.session.start()
-    assert s.session.tick()
-    s.clock.now = 100.0 + 1 / 60.0 + 1e-5  # CSV times are rounded to 1 us
-    assert s.session.tick()
-    assert s.session.stats.rate_hz is None  # two frames 17 ms apart give no rate, not 60 or 219
-    for k in range(2, 62):
-        s.clock.now = 100.0 + k / 60.0 + 1e-5
-        assert s.session.tick()
-    assert s.session.stats.rate_hz == pytest.approx(60.0, rel=1e-3)
-    assert s.session.stats.tick_ms == 0.0  # the clock stood still during each tick
-    s.session.stop()
-
-
-def test_recording_runs_on_its_own_thread_and_keys_what_bake_gives_for_its_csv(setup):
-    s = setup
-    s.session.start()
-    s.session.tick()
-    csv_path = temp_dir() / "rec-take.csv"
-    csv_path.unlink(missing_ok=True)
-    recorder = s.session.start_recording(csv_path, "LiveTake", scene_fps=60.0, start_frame=10)
-    assert recorder._thread.is_alive() and recorder._thread is not threading.current_thread()
-    synthesizing_threads = set()
-    run = recorder._synthesizer.run
-
-    def run_and_note(frames):
-        synthesizing_threads.add(threading.current_thread())
-        return run(frames)
-
-    recorder._synthesizer.run = run_and_note
-    for _ in range(4):
-        s.clock.now += 2 / 60.0
-        s.session.tick()
-    assert recorder.n_frames == 8 and recorder.duration_s == pytest.approx(7 / 60.0, abs=1e-5)
-    action = s.session.stop_recording()
-    assert not recorder._thread.is_alive()
-    assert synthesizing_threads == {recorder._thread}  # the take's frames, never on the tick
-    written = read_sensor_csv(csv_path, layout=s.package.layout)
-    assert np.allclose(written.frames, s.recording.frames[1:9], atol=1e-6)
-    assert np.allclose(written.times, np.arange(8) / 60.0, atol=1e-6)
-    poses = bake.synthesize(s.package, written.frames)  # Bake of the take's own CSV
-    expected = s.session.retargeter.local_rotations(poses)
-    for b, bone in enumerate(s.session.retargeter.bone_names):
-        frames, values = keying.read_rotation_keys(action, bone)
-        assert np.allclose(frames, 10 + np.arange(8))
-        assert np.all(np.abs(np.sum(values * expected[:, b], axis=-1)) > 1 - 1e-5)
-    assert action.name == "LiveTake"
-    assert [t.name for t in s.obj.animation_data.nla_tracks] == ["LiveTake"]
     s.session.stop()
 
 
@@ -128,10 +70,10 @@ def test_a_deleted_or_replaced_armature_ends_the_tick_with_its_name(setup):
     s.session.start()
     s.session.tick()
     bpy.data.objects.remove(s.obj)
-    with pytest.raises(live.LiveEnded, match="the armature 'Rig' was deleted"):
+    with pytest.raises(LiveEnded, match="the armature 'Rig' was deleted"):
         s.session.tick()
     cmu_rig()  # another object of the same name is not the rig
-    with pytest.raises(live.LiveEnded, match="'Rig' was deleted"):
+    with pytest.raises(LiveEnded, match="'Rig' was deleted"):
         s.session.tick()
     s.session.stop()
 
@@ -142,10 +84,10 @@ def test_after_undo_the_rig_is_set_up_again_from_the_scene(setup):
 
     def setup_rig(obj):
         calls.append(obj.name)
-        return live.rig_setup(s.package, s.bone_map)(obj)
+        return rig.rig_setup(s.package, s.bone_map)(obj)
 
-    session = live.LiveSession(s.session.source, s.package.model, live.RigHandle(s.obj),
-                               setup_rig, clock=s.clock)
+    session = LiveSession(s.session.source, synthesis_of(s.package), rig.RigHandle(s.obj),
+                          setup_rig, clock=s.clock)
     session.start()
     session.tick()
     first = session.retargeter
@@ -155,36 +97,12 @@ def test_after_undo_the_rig_is_set_up_again_from_the_scene(setup):
     session.stop()
 
 
-def test_background_source_has_no_frames_until_made_and_raises_its_error(setup):
-    s = setup
-    go = threading.Event()
-
-    def make():
-        go.wait(30)
-        return ReplaySource(str(s.csv_path), layout=s.package.layout, realtime=False)
-
-    source = live.BackgroundSource(make, s.package.layout, 60.0).start()
-    assert not source.ready and source.latest_frame() is None and source.frames_after(-1) == []
-    assert not any(status.connected for status in source.status()) and not source.finished
-    go.set()
-    source._thread.join(30)
-    assert source.ready and source.latest_frame().index == len(s.recording.frames) - 1
-    source.stop()
-
-    def fail():
-        raise ValueError("take.bvh: line 3: bad channel count")
-
-    failing = live.BackgroundSource(fail, s.package.layout, 60.0).start()
-    failing._thread.join(30)
-    with pytest.raises(ValueError, match="take.bvh: line 3"):
-        failing.latest_frame()
-
-
 def test_a_simulated_source_is_simulated_in_the_background(setup):
     _, _, bvh_path = small_model_files()
-    settings = SimpleNamespace(kind='SIMULATED', bvh_file=str(bvh_path), seed=4, strapping='MODEL')
+    settings = SimpleNamespace(kind='SIMULATED', take='FILE', bvh_file=str(bvh_path), seed=4,
+                               strapping='MODEL')
     source = common.open_source(settings, setup.package)
-    assert isinstance(source, live.BackgroundSource)
+    assert isinstance(source, BackgroundSource)
     source.start()
     source._thread.join(60)
     direct = SimulatedSource(str(bvh_path), layout=setup.package.layout, seed=4,
@@ -322,18 +240,33 @@ def test_the_end_of_a_replay_is_an_ended_state_and_keys_the_take(setup, live_add
     assert ended.message == "the replay ended; recorded action 'Whole'"
     n = len(setup.recording.frames)
     assert ended.stats.frames_shown == 2 and ended.stats.frames_skipped == n - 2
+    # every frame after the one shown when Record was pressed, keyed on the whole frames of
+    # the 24 fps scene from frame 1 (Record was pressed at frame 1)
     keys, _ = keying.read_rotation_keys(bpy.data.actions["Whole"], "mixamorig:LeftArm")
-    assert len(keys) == n - 1  # every frame after the one shown when Record was pressed
+    covered = int(np.floor((n - 2) / 60.0 * 24.0 + 1e-6)) + 1
+    assert np.array_equal(keys, 1 + np.arange(covered))
+    assert bpy.context.scene.frame_end == max(250, covered)
+    assert [t.name for t in setup.obj.animation_data.nla_tracks] == ["Whole"]
     assert not any(a.name.startswith("Renamed") for a in bpy.data.actions)
 
 
-def test_live_operator_reports_a_missing_model():
-    empty_scene()
+def test_start_live_is_greyed_out_saying_what_is_missing(setup):
     addon.register()
     try:
-        with pytest.raises(RuntimeError, match="choose a model file"):
+        settings = bpy.context.scene.lowcost_mocap
+        assert runtime.state.bundled_model is None  # a checkout has no pretrained model
+        with pytest.raises(RuntimeError, match="No model yet: choose a model file or Train"):
             bpy.ops.lowcost_mocap.live()
-        assert runtime.state.live is None
+        settings.model.filepath = str(small_model_files()[0])  # loaded when chosen
+        with pytest.raises(RuntimeError, match="Choose the armature to drive"):
+            bpy.ops.lowcost_mocap.live()
+        settings.source.kind = 'FILE'
+        settings.rig.armature = setup.obj  # its bone map is filled when chosen
+        assert len([item for item in settings.rig.bone_map if item.bone]) == 21
+        with pytest.raises(RuntimeError, match="Choose a sensor file to replay"):
+            bpy.ops.lowcost_mocap.live()
+        settings.source.sensor_file = str(setup.csv_path)
+        assert bpy.ops.lowcost_mocap.live.poll() and runtime.state.live is None
     finally:
         addon.unregister()
 

@@ -1,4 +1,6 @@
-"""Bone maps and retargeting on real armatures (bpy): names, rest axes and rolls differ."""
+"""Retargeting onto real armatures (bpy): Blender's own pose evaluation turns the bones as the
+model's joints turn, on rigs whose names, rest axes and rolls differ, and the root bone goes
+where the model's root goes. (The math alone, and the bone maps: test_retarget.py.)"""
 
 import numpy as np
 import pytest
@@ -9,8 +11,9 @@ from addon_support import (empty_scene, import_addon, make_armature, random_unit
 
 addon = import_addon()
 from lowcost_mocap.addon import rig  # noqa: E402
-from lowcost_mocap.mocap_core import quat  # noqa: E402
-from lowcost_mocap.mocap_core.skeleton import Skeleton  # noqa: E402
+from lowcost_mocap.mocap_core import (BoneMap, BoneMapError, Retargeter, Skeleton,  # noqa: E402
+                                      core_to_blender, quat)
+from lowcost_mocap.mocap_core.retarget import Y_UP_TO_Z_UP  # noqa: E402
 
 JOINTS = ["Hips", "LowerBack", "Spine", "LeftArm", "LeftForeArm", "RightUpLeg", "RightLeg"]
 
@@ -42,46 +45,12 @@ def other_rig():
     return obj
 
 
-def test_auto_fill_cmu_mixamo_rigify():
-    joints = ["Hips", "LowerBack", "Spine", "Spine1", "Neck", "Head", "LeftArm", "LeftForeArm",
-              "RightUpLeg", "RightLeg", "RightFoot", "RightToeBase"]
-    assert rig.BoneMap.auto_fill(joints, joints).mapping == {j: j for j in joints}
-    mixamo = [f"mixamorig:{j}" for j in ["Hips", "Spine", "Spine1", "Spine2", "Neck", "Head",
-                                         "LeftArm", "LeftForeArm", "RightUpLeg", "RightLeg",
-                                         "RightFoot", "RightToeBase"]]
-    mapping = rig.BoneMap.auto_fill(joints, mixamo).mapping
-    assert mapping["LeftForeArm"] == "mixamorig:LeftForeArm"
-    assert mapping["Spine1"] == "mixamorig:Spine1" and "LowerBack" not in mapping
-    rigify = ["root", "ORG-spine", "DEF-spine", "DEF-spine.001", "DEF-spine.002", "DEF-spine.003",
-              "DEF-spine.004", "DEF-spine.006", "DEF-upper_arm.L", "DEF-upper_arm.L.001",
-              "DEF-forearm.L", "DEF-thigh.R", "DEF-shin.R", "DEF-foot.R", "DEF-toe.R"]
-    mapping = rig.BoneMap.auto_fill(joints, rigify).mapping
-    assert mapping == {"Hips": "DEF-spine", "LowerBack": "DEF-spine.001", "Spine": "DEF-spine.002",
-                       "Spine1": "DEF-spine.003", "Neck": "DEF-spine.004", "Head": "DEF-spine.006",
-                       "LeftArm": "DEF-upper_arm.L", "LeftForeArm": "DEF-forearm.L",
-                       "RightUpLeg": "DEF-thigh.R", "RightLeg": "DEF-shin.R",
-                       "RightFoot": "DEF-foot.R", "RightToeBase": "DEF-toe.R"}
-
-
-def test_bone_map_json_round_trip_and_errors():
-    path = temp_dir() / "map.json"
-    original = rig.BoneMap({"Hips": "pelvis", "LeftArm": "upper_arm.L"})
-    original.save(path)
-    assert rig.BoneMap.load(path).mapping == original.mapping
-    path.write_text('{"format": "mocap-bone-map", "version": 1, "bones": {"Hips": 3}}')
-    with pytest.raises(rig.BoneMapError, match=r"map\.json.*'bones'"):
-        rig.BoneMap.load(path)
-    path.write_text('{"format": "something else"}')
-    with pytest.raises(rig.BoneMapError, match="not a bone map"):
-        rig.BoneMap.load(path)
-
-
 def expected_world_deltas(skeleton, joint_names, q, mapped_joints):
     """Source world deltas in Blender's frame: C W C^-1 (rest world orientations are identity)."""
     rotations = quat.identity((1, skeleton.n_joints))
     rotations[0, skeleton.subset_indices(joint_names)] = q.reshape(-1, 4)
     _, world = skeleton.forward_kinematics(np.zeros((1, 3)), rotations)
-    c = rig.Y_UP_TO_Z_UP
+    c = Y_UP_TO_Z_UP
     w = world[0, skeleton.subset_indices(mapped_joints)]
     return quat.multiply(quat.multiply(c, w), quat.conjugate(c))
 
@@ -90,13 +59,13 @@ def test_retarget_matches_world_orientations_on_a_rig_with_other_axes():
     empty_scene()
     skeleton = small_skeleton()
     target = other_rig()
-    bone_map = rig.BoneMap.auto_fill(JOINTS, [b.name for b in target.data.bones])
+    bone_map = BoneMap.auto_fill(JOINTS, [b.name for b in target.data.bones])
     assert bone_map.mapping == {"Hips": "pelvis", "LeftArm": "upper_arm.L",
                                 "LeftForeArm": "forearm.L", "RightUpLeg": "thigh_r",
                                 "RightLeg": "shin_r"}
     bone_map.mapping["Spine"] = "spine_01"
     predicted = ["Hips", "Spine", "LeftArm", "LeftForeArm", "RightUpLeg", "RightLeg"]
-    retargeter = rig.Retargeter(skeleton, predicted, bone_map, rig.RigRest.from_object(target))
+    retargeter = Retargeter(skeleton, predicted, bone_map, rig.rig_rest(target))
     writer = rig.PoseWriter(target, retargeter.bone_names)
     rng = np.random.default_rng(3)
     mapped_joints = [next(j for j, b in bone_map.mapping.items() if b == name)
@@ -121,9 +90,9 @@ def test_model_armature_follows_the_source_world_orientations():
     obj = rig.build_armature(skeleton, "Model", bpy.context.scene.collection)
     assert [b.name for b in obj.data.bones] == JOINTS
     head = np.array(obj.data.bones["LeftForeArm"].head_local)
-    assert head == pytest.approx(rig.core_to_blender([0.5, 1.5, 0.0]))
-    retargeter = rig.Retargeter(skeleton, JOINTS, rig.BoneMap({j: j for j in JOINTS}),
-                                rig.RigRest.from_object(obj))
+    assert head == pytest.approx(core_to_blender([0.5, 1.5, 0.0]))
+    retargeter = Retargeter(skeleton, JOINTS, BoneMap({j: j for j in JOINTS}),
+                                rig.rig_rest(obj))
     q = random_unit_quaternions(np.random.default_rng(5), (len(JOINTS),)).reshape(-1)
     rig.PoseWriter(obj, retargeter.bone_names).write(obj, retargeter.local_rotations(q)[0])
     posed, rest = world_rotations(obj, JOINTS)
@@ -135,29 +104,39 @@ def test_model_armature_follows_the_source_world_orientations():
 def test_retargeter_refuses_a_map_that_fits_nothing():
     empty_scene()
     target = other_rig()
-    with pytest.raises(rig.BoneMapError, match="maps no joint"):
-        rig.Retargeter(small_skeleton(), JOINTS, rig.BoneMap({"Hips": "nope"}),
-                       rig.RigRest.from_object(target))
+    with pytest.raises(BoneMapError, match="maps no joint"):
+        Retargeter(small_skeleton(), JOINTS, BoneMap({"Hips": "nope"}),
+                       rig.rig_rest(target))
 
 
-def test_world_orientations_equal_the_core_forward_kinematics():
+def test_the_root_bone_goes_where_the_models_root_goes_scaled_by_the_legs():
+    import bpy
+
     empty_scene()
-    from addon_support import small_model_files
+    from addon_support import cmu_rig, small_model_files
     from lowcost_mocap.mocap_core import load_model
+    from lowcost_mocap.mocap_core.retarget import leg_length
 
     package = load_model(small_model_files()[0])
-    skeleton, joints = package.skeleton, package.joint_names
-    obj = rig.build_armature(skeleton, "Model", bpy_scene_collection())
-    mapped = ["LeftHand", "Head", "RightToeBase", "LHipJoint"]  # LHipJoint: not predicted
-    retargeter = rig.Retargeter(skeleton, joints, rig.BoneMap({j: j for j in mapped}),
-                                rig.RigRest.from_object(obj))
-    q = random_unit_quaternions(np.random.default_rng(2), (5, len(joints))).reshape(5, -1)
-    rotations = quat.identity((5, skeleton.n_joints))
-    rotations[:, skeleton.subset_indices(joints)] = q.reshape(5, -1, 4)
-    _, world = skeleton.forward_kinematics(np.zeros((5, 3)), rotations)
-    order = [mapped.index(name) for name in retargeter.bone_names]
-    expected = world[:, skeleton.subset_indices(mapped)][:, order]
-    assert np.allclose(retargeter.world_orientations(q), expected, atol=1e-12)
+    target = cmu_rig("Big")
+    target.scale = (2.0, 2.0, 2.0)  # object scale: armature units are the rig's own
+    target.rotation_euler = (0.0, 0.0, 0.7)  # the take is not turned with it
+    target.location = (1.0, -2.0, 0.5)
+    bone_map = BoneMap.auto_fill(package.joint_names, [b.name for b in target.data.bones])
+    retargeter = rig.retargeter_for(target, package, bone_map)
+    assert retargeter.root_bone == "mixamorig:Hips"
+    assert retargeter.scale == pytest.approx(1.0, rel=1e-6)  # the same skeleton's legs
+    writer = rig.PoseWriter(target, retargeter.bone_names, retargeter.root_bone)
+    root = np.array([[0.3, 0.9, -0.4]])  # core frame: 0.9 m up, 0.4 m back, 0.3 m across
+    q = quat.identity((1, len(package.joint_names))).reshape(1, -1)
+    writer.write(target, retargeter.local_rotations(q)[0], retargeter.root_locations(root)[0])
+    bpy.context.view_layer.update()
+    # the root's position is in Blender's world as the poses' turns are (the object's turn
+    # does not turn the take), at the rig's own size in the world (twice the model's here)
+    head = target.matrix_world @ target.pose.bones["mixamorig:Hips"].head
+    expected = np.array(target.location) + 2.0 * core_to_blender(root[0])
+    assert np.allclose(np.array(head), expected, atol=1e-5)
+    assert leg_length(package.skeleton) > 0.5
 
 
 def bpy_scene_collection():

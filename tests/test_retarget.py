@@ -165,6 +165,11 @@ def test_the_root_moves_the_rig_by_its_own_leg_length():
     # ... in the world (the object's turn) is the model's position, Y-up to Z-up, scaled
     world = quat.rotate(rig.object_rotation, heads)
     assert np.allclose(world, retargeter.scale * core_to_blender(positions), atol=1e-12)
+    # with the foot mapped too, the leg is measured between the heads, as the skeleton's is
+    bone_map.mapping["LeftFoot"] = "foot.L"
+    heads = rig.heads[[rig.index(name) for name in ("thigh.L", "shin.L", "foot.L")]]
+    measured = np.linalg.norm(np.diff(heads, axis=0), axis=1).sum()
+    assert Retargeter(skeleton, JOINTS, bone_map, rig).scale == pytest.approx(measured / 0.85)
 
 
 def test_without_the_root_joint_mapped_nothing_moves_and_an_unknown_leg_scales_by_one():

@@ -126,7 +126,7 @@ class LOWCOST_MOCAP_OT_calibrate(bpy.types.Operator):
         run = start_calibration(context)
         if run.poll() in ("waiting", "running"):
             scene_name = context.scene.name
-            bpy.app.timers.register(lambda: poll_calibration(run, scene_name),
+            runtime.state.start_timer(lambda: poll_calibration(run, scene_name),
                                     first_interval=POLL_INTERVAL_S)
             return {'FINISHED'}
         kind, text = finish_calibration(context.scene, run)

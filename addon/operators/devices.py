@@ -137,7 +137,7 @@ class LOWCOST_MOCAP_OT_devices_scan(bpy.types.Operator):
             self.report(*scan_report())
             return {'FINISHED'}
         scene_name = context.scene.name
-        bpy.app.timers.register(lambda: poll_scan(scan, scene_name),
+        runtime.state.start_timer(lambda: poll_scan(scan, scene_name),
                                 first_interval=SCAN_POLL_INTERVAL_S)
         return {'FINISHED'}
 

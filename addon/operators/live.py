@@ -120,22 +120,35 @@ def rig_changed_handler(*_args):
         runtime.state.live.rig_changed()
 
 
+#: What ``load_pre`` ended, for ``load_post`` to say in the new file's panels.
+_ENDED_BY_LOAD = {}
+
+
 @persistent
 def file_loading_handler(*_args):
     """``load_pre``: another file replaces this one: end the session before its rig goes, a
     calibration under way (its mounts belong to this file's sensor rows), a bake (its action
     would land in this file) and a training (its model would be loaded into this file's
-    settings)."""
-    end_live("another file was opened", error=True, key_take=False)
-    runtime.state.cancel_calibration()
-    runtime.state.cancel_bake("bake cancelled: another file was opened")
-    runtime.state.cancel_training("training cancelled: another file was opened")
+    settings); what was ended is said again once the new file is open."""
+    state = runtime.state
+    training, bake = state.training is not None, state.bake is not None
+    run = end_live("another file was opened", error=True, key_take=False)
+    state.cancel_calibration()
+    state.cancel_bake("bake cancelled: another file was opened")
+    state.cancel_training("training cancelled: another file was opened")
+    _ENDED_BY_LOAD.update(ended=run, model_status=state.model_status if training else None,
+                          bake_status=state.bake_status if bake else None)
 
 
 @persistent
 def file_loaded_handler(*_args):
-    """``load_post``: the new file's scene gets its model; the old file's messages go."""
+    """``load_post``: the new file's scene gets its model and the old file's messages go, but
+    for what the load itself ended (a live take not keyed, a training cancelled)."""
     scene_setup.file_loaded(bpy.context.scene)
+    for name, value in _ENDED_BY_LOAD.items():
+        if value is not None:
+            setattr(runtime.state, name, value)
+    _ENDED_BY_LOAD.clear()
 
 
 #: ``bpy.app.handlers`` list name -> handler, added by :func:`add_handlers`.

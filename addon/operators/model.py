@@ -118,7 +118,7 @@ def start_job(context, job):
     state.training_progress = 0.0
     state.model_status = f"training: {job.poll()[2]}"
     scene_name = context.scene.name
-    bpy.app.timers.register(lambda: poll_training(job, scene_name),
+    runtime.state.start_timer(lambda: poll_training(job, scene_name),
                             first_interval=POLL_INTERVAL_S)
     return job
 

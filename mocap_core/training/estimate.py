@@ -34,17 +34,17 @@ def _fastest(work, repeats):
 
 
 def _read_and_simulate():
-    from .build import read_take
-    from .data import CMU_DIR
-    from .sensing.layout import SensorLayout
-    from .sensing.simulation import simulate_readings
+    from ..build import read_take
+    from ..data import CMU_DIR
+    from ..sensing.layout import SensorLayout
+    from ..sensing.ideal import simulate_readings
 
     motion, _ = read_take(CMU_DIR / f"{PROBE_TAKE}.bvh.xz")
     simulate_readings(motion, SensorLayout.default(), seed=0, fps=60.0)
 
 
 def _fit_network():
-    from .methods.learned import fit_stage
+    from ..methods.learned import fit_stage
 
     rows, inputs, hidden, epochs = PROBE_NETWORK
     rng = np.random.default_rng(0)
