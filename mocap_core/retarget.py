@@ -38,6 +38,9 @@ Y_UP_TO_Z_UP = np.array([np.sqrt(0.5), np.sqrt(0.5), 0.0, 0.0])
 LEG_JOINTS = ("LeftUpLeg", "LeftLeg", "LeftFoot")
 #: Bones shorter than this are left out of a rig's leg length, in its units.
 MIN_LEG = 1e-6
+#: How far short of a whole frame a take's end may fall and still key it, frames (a sensor
+#: CSV's times are rounded to 1 us: 6e-5 frames at 60 fps).
+FRAME_TOLERANCE = 1e-3
 
 
 class BoneMapError(MocapError):
@@ -371,7 +374,7 @@ def resample_keys(times, rotations, fps, start_frame, locations=None):
 
     Time ``t`` falls on scene frame ``start_frame + (t - t_0) * fps`` (``fps``: the scene's
     rate, Hz; ``start_frame`` a whole frame). Every whole frame from ``start_frame`` to the
-    last one the take covers gets a key: ``rotations (F, B, 4)`` interpolated by slerp between
+    last one the take covers (within :data:`FRAME_TOLERANCE`) gets a key: ``rotations (F, B, 4)`` interpolated by slerp between
     the two samples around it (made continuous first), ``locations (F, 3)`` linearly. A frame
     that falls on a sample takes that sample as it is. Returns :class:`Keys`."""
     times = np.asarray(times, dtype=np.float64)
@@ -382,7 +385,7 @@ def resample_keys(times, rotations, fps, start_frame, locations=None):
     rotations = quat.make_continuous(np.asarray(rotations, dtype=np.float64))
     start = int(round(start_frame))
     span = (times[-1] - times[0]) * float(fps)
-    frames = start + np.arange(int(np.floor(span + 1e-6)) + 1, dtype=np.int64)
+    frames = start + np.arange(int(np.floor(span + FRAME_TOLERANCE)) + 1, dtype=np.int64)
     at = times[0] + (frames - start) / float(fps)
     after = np.clip(np.searchsorted(times, at, side="right"), 1, max(len(times) - 1, 1))
     before = after - 1

@@ -92,7 +92,7 @@ def test_bake_keys_whole_scene_frames_sets_the_range_and_the_active_action(bakin
     keyed = {fc.data_path for fc in keying.action_fcurves(action)}
     assert keyed == {keying.rotation_path(name) for name in retargeter.bone_names}
     n = len(recording.frames)
-    covered = int(np.floor((recording.times[-1] - recording.times[0]) * 24.0 + 1e-6)) + 1
+    covered = int(np.floor((recording.times[-1] - recording.times[0]) * 24.0 + 1e-3)) + 1
     for b, name in enumerate(retargeter.bone_names):
         frames, values = keying.read_rotation_keys(action, name)
         assert np.array_equal(frames, 5 + np.arange(covered))  # every whole frame of 24 fps

@@ -20,17 +20,15 @@ from addon_support import (Clock, PanelRecorder, cmu_rig, empty_scene,  # noqa: 
 
 addon = import_addon()
 
-from lowcost_mocap.addon import bake, keying, live, panels, runtime  # noqa: E402
-from lowcost_mocap.addon.calibration import CalibrationRun  # noqa: E402
+from lowcost_mocap.addon import keying, panels, rig, runtime  # noqa: E402
 from lowcost_mocap.addon.operators import calibration as calibration_operators  # noqa: E402
 from lowcost_mocap.addon.operators import common  # noqa: E402
 from lowcost_mocap.addon.operators import live as live_operators  # noqa: E402
 from lowcost_mocap.mocap_core import (load_model, read_sensor_csv, read_take,  # noqa: E402
                                       simulate_readings, write_sensor_csv)
-from lowcost_mocap.mocap_core.calibration.routine import routine_motion  # noqa: E402
-from lowcost_mocap.mocap_core.sensing.layout import turned_about_limbs  # noqa: E402
-from lowcost_mocap.mocap_core.devices.sources import ReplaySource  # noqa: E402
-from lowcost_mocap.mocap_core.mounts import Mounts, mounts_path, take_mounts  # noqa: E402
+from lowcost_mocap.mocap_core import (CalibrationRun, Mounting, Mounts,  # noqa: E402
+                                      PoseSynthesis, ReplaySource, mounts_path, routine_motion,
+                                      take_mounts, turned_about_limbs)
 
 SERIALS = ("00:1f:32:00:00:01", "00:1f:32:00:00:02", "00:1f:32:00:00:03", "00:1f:32:00:00:04")
 
@@ -57,6 +55,13 @@ def same_mounts(a, b):
             and all(m.bone == b.get(m.sensor).bone for m in a.mounts)
             and np.allclose([m.rotation for m in a.mounts], [m.rotation for m in b.mounts],
                             atol=1e-6))
+
+
+def run_bake():
+    """Bake through the operator, its modal driven with TIMER events until it ends."""
+    from test_addon_bake import run_bake as bake_and_wait
+
+    return bake_and_wait()[0]
 
 
 def draw_source_panel():
@@ -114,7 +119,7 @@ def guided_run(clock):
 def test_a_simulated_source_strapped_90_deg_off_is_calibrated_and_live_uses_the_mounts(scene):
     source, package = scene.source, scene.package
     source.kind = 'SIMULATED'
-    source.bvh_file = str(small_model_files()[2])
+    source.take, source.bvh_file = 'FILE', str(small_model_files()[2])
     source.strapping = 'TURNED_90'
     assert common.panel_mounts(source, package.layout) is None  # not calibrated yet
     assert "Calibrate" in draw_source_panel().operator_texts
@@ -131,7 +136,7 @@ def test_a_simulated_source_strapped_90_deg_off_is_calibrated_and_live_uses_the_
     assert said == sorted(said)
     assert any(f"10 of {run.duration_s:.0f} s" in text for text in labels)  # the progress bar
 
-    kind, text = calibration_operators.finish_calibration(bpy.context, run)
+    kind, text = calibration_operators.finish_calibration(bpy.context.scene, run)
     assert kind == {'INFO'} and text.startswith("calibrated 8 of 8 sensors (largest residual ")
     assert all(abs(abs(fit.turn_deg) - 90.0) < 2.0 for fit in run.result.fits)
     rows = source.sensors
@@ -204,53 +209,37 @@ def test_a_recording_without_still_poses_fails_with_one_line(scene):
         bpy.ops.lowcost_mocap.calibrate()
 
 
-def modal_stand_in(run):
-    """What ``self`` of the running Calibrate operator holds (background mode never calls
-    modal(), so the test does)."""
-    operator = SimpleNamespace(_run=run, _timer=None, reports=[])
-    operator.report = lambda kind, text: operator.reports.append((kind, text))
-    for name in ("_end", "_finish", "cancel"):
-        setattr(operator, name,
-                types.MethodType(getattr(calibration_operators.LOWCOST_MOCAP_OT_calibrate, name), operator))
-    return operator
-
-
-def test_the_calibrate_operator_runs_modal_and_escape_or_cancel_stop_it(scene):
+def test_the_calibrate_operator_is_polled_by_a_timer_and_cancel_or_a_file_load_stop_it(scene):
+    """Polled by ``bpy.app.timers``, not a modal operator (Blender autosaves meanwhile); the
+    timer function stops by itself once the run is cancelled."""
     scene.source.kind = 'SIMULATED'
-    scene.source.bvh_file = str(small_model_files()[2])
-    modal = calibration_operators.LOWCOST_MOCAP_OT_calibrate.modal
-    for stop in ("ESC", "button", "file load"):
-        assert bpy.ops.lowcost_mocap.calibrate() == {'RUNNING_MODAL'}
+    for stop in ("button", "file load"):
+        assert bpy.ops.lowcost_mocap.calibrate() == {'FINISHED'}  # returns: the timer polls
         run = runtime.state.calibration
-        operator = modal_stand_in(run)
+        assert not run.finished
         assert not bpy.ops.lowcost_mocap.calibrate.poll() and not bpy.ops.lowcost_mocap.live.poll()
-        assert modal(operator, bpy.context, SimpleNamespace(type='TIMER')) == {'PASS_THROUGH'}
-        assert modal(operator, bpy.context, SimpleNamespace(type='MOUSEMOVE')) == {'PASS_THROUGH'}
+        poll = calibration_operators.poll_calibration
+        assert poll(run, "Scene") == calibration_operators.POLL_INTERVAL_S
         assert "lowcost_mocap.calibrate_cancel" in draw_source_panel().operators
-        if stop == "ESC":
-            assert modal(operator, bpy.context, SimpleNamespace(type='ESC')) == {'CANCELLED'}
-        elif stop == "button":
+        if stop == "button":
             assert bpy.ops.lowcost_mocap.calibrate_cancel() == {'FINISHED'}
-            assert modal(operator, bpy.context, SimpleNamespace(type='TIMER')) == {'CANCELLED'}
         else:
             bpy.ops.wm.read_homefile(use_empty=True)  # load_pre ends it
-            assert modal(operator, bpy.context, SimpleNamespace(type='TIMER')) == {'CANCELLED'}
+        assert poll(run, "Scene") is None
         assert runtime.state.calibration is None and run.state == "cancelled"
         assert run.source._stopped  # its source (the simulation's thread) was stopped
-        assert bpy.ops.lowcost_mocap.calibrate.poll()
+        assert bpy.ops.lowcost_mocap.calibrate.poll() or stop == "file load"
 
 
-def test_the_modal_solves_a_recorded_run_and_reports(scene):
+def test_the_timer_solves_a_run_and_keeps_its_mounts(scene):
     source, package = scene.source, scene.package
     path = routine_csv(package, turned_about_limbs(package.layout, 90.0), "cal-90.csv")
     run = CalibrationRun(ReplaySource(str(path), layout=package.layout, realtime=False), package,
                          guided=False, key="file").start()
     source.kind = 'FILE'
     runtime.state.calibration = run
-    operator = modal_stand_in(run)
-    modal = calibration_operators.LOWCOST_MOCAP_OT_calibrate.modal
-    assert modal(operator, bpy.context, SimpleNamespace(type='TIMER')) == {'FINISHED'}
-    assert operator.reports[0][0] == {'INFO'} and "calibrated 8 of 8" in operator.reports[0][1]
+    assert calibration_operators.poll_calibration(run, "Scene") is None
+    assert run.state == "done"
     assert same_mounts(common.panel_mounts(source, package.layout), run.result.mounts)
 
 
@@ -264,7 +253,7 @@ def wii_calibration(scene, path, serials):
                          guided=False, serials=lambda: serials, key="wii").start()
     run.poll()
     runtime.state.calibration = run
-    return calibration_operators.finish_calibration(bpy.context, run), run
+    return calibration_operators.finish_calibration(bpy.context.scene, run), run
 
 
 def test_wii_mounts_are_kept_per_remote_serial_through_the_assignment(scene):
@@ -325,26 +314,28 @@ def test_a_recorded_take_keeps_raw_readings_and_its_mounts_and_bake_picks_them_u
     for _ in range(20):
         clock.now += 3 / 60.0
         session.tick()
-    action = session.stop_recording()
+    action = live_operators.stop_recording(session)
     session.stop()
     written = read_sensor_csv(csv_path, layout=package.layout)
     np.testing.assert_allclose(written.frames, frames[1:1 + len(written.frames)], atol=1e-6)
 
     settings = scene.settings  # Bake of the take's CSV: its own mounts, the same action
+    settings.bake.input = 'FILE'
     settings.bake.sensor_file = str(csv_path)
     settings.bake.action_name = "Baked"
+    bpy.context.scene.render.fps = 60  # the take was recorded at 60 fps from frame 1
     labels = PanelRecorder()
     panels.VIEW3D_PT_mocap_bake.draw(SimpleNamespace(layout=labels), bpy.context)
     assert "Mounts: Turned-take.mounts.json, the take's own" in labels.labels
-    assert bpy.ops.lowcost_mocap.bake() == {'FINISHED'}
+    assert run_bake() == {'FINISHED'}
     baked = bpy.data.actions["Baked"]
     for bone in session.retargeter.bone_names:
         _, recorded = keying.read_rotation_keys(action, bone)
         _, from_csv = keying.read_rotation_keys(baked, bone)
         assert np.all(np.abs(np.sum(recorded * from_csv, axis=-1)) > 1 - 1e-5)
 
-    retargeter = bake.retargeter_for(settings.rig.armature, package, common.bone_map(bpy.context))
-    unmounted = retargeter.local_rotations(bake.synthesize(package, written.frames))
+    retargeter = rig.retargeter_for(settings.rig.armature, package, common.bone_map(bpy.context))
+    unmounted = retargeter.local_rotations(PoseSynthesis(package).run(written.frames)[0])
     _, from_csv = keying.read_rotation_keys(baked, retargeter.bone_names[3])
     assert not np.allclose(np.abs(np.sum(unmounted[:, 3] * from_csv, axis=-1)), 1.0, atol=1e-3)
 
@@ -353,7 +344,7 @@ def test_a_recorded_take_keeps_raw_readings_and_its_mounts_and_bake_picks_them_u
     settings.bake.mounts_file = str(chosen)
     assert take_mounts(csv_path, package.layout, chosen)[0].names == ["left_shin"]
     settings.bake.action_name = "Chosen"
-    assert bpy.ops.lowcost_mocap.bake() == {'FINISHED'}
+    assert run_bake() == {'FINISHED'}
     settings.bake.mounts_file = str(temp_dir() / "no-such-mounts.json")
     with pytest.raises(RuntimeError, match="mounts file not found"):
         bpy.ops.lowcost_mocap.bake()
@@ -375,15 +366,17 @@ def test_calibration_runtime_state_is_never_saved_in_the_blend(scene):
     assert "Calibrated (kept with the sensors):" in labels and "left_forearm" in labels
 
 
-def test_the_recommended_strapping_names_every_sensors_place(scene):
-    closed = draw_source_panel().labels
-    assert "Recommended Strapping" in closed and "left_forearm: remote 1" not in closed
-    scene.source.show_strapping = True
+def test_the_strapping_guide_names_every_sensors_place_beside_its_picture(scene):
+    assert panels.VIEW3D_PT_mocap_strapping.bl_options == {'DEFAULT_CLOSED'}
+    assert panels.VIEW3D_PT_mocap_strapping.bl_parent_id == "VIEW3D_PT_mocap_source"
     scene.source.sensors[4].remote = 2  # the remote the row says
-    labels = draw_source_panel().labels
+    recorder = PanelRecorder()
+    panels.VIEW3D_PT_mocap_strapping.draw(SimpleNamespace(layout=recorder), bpy.context)
+    labels = recorder.labels
     text = " ".join(labels)
+    assert "strapping" in runtime.state.previews  # the picture (drawn where there is a GPU)
     for index, name in enumerate(scene.package.layout.names):
-        assert f"{name}: remote {2 if index == 4 else index // 2 + 1}" in labels
+        assert f"{index + 1}. {name}: remote {2 if index == 4 else index // 2 + 1}" in labels
     assert "Wii Remote on the back of the left forearm" in text
     assert "stick out, cable end toward the knee" in text
     assert all(len(label) <= panels.DEFAULT_LINE_CHARS for label in labels)
@@ -391,7 +384,6 @@ def test_the_recommended_strapping_names_every_sensors_place(scene):
 
 def test_unregistering_during_a_calibration_stops_its_source(scene):
     scene.source.kind = 'SIMULATED'
-    scene.source.bvh_file = str(small_model_files()[2])
     run = calibration_operators.start_calibration(bpy.context)
     addon.unregister()
     assert run.state == "cancelled" and runtime.state.calibration is None
@@ -408,7 +400,7 @@ def test_the_live_panel_says_which_mounts_live_uses(scene):
         recorder = PanelRecorder()
         panels.VIEW3D_PT_mocap_live.draw(SimpleNamespace(layout=recorder), bpy.context)
         assert "Mounts: none (used as strapped)" in recorder.labels
-        session.mounting = live.Mounting(package.layout, Mounts([]), "the calibration")
+        session.mounting = Mounting(package.layout, Mounts([]), "the calibration")
         recorder = PanelRecorder()
         panels.VIEW3D_PT_mocap_live.draw(SimpleNamespace(layout=recorder), bpy.context)
         assert "Mounts: the calibration" in recorder.labels

@@ -243,7 +243,7 @@ def test_the_end_of_a_replay_is_an_ended_state_and_keys_the_take(setup, live_add
     # every frame after the one shown when Record was pressed, keyed on the whole frames of
     # the 24 fps scene from frame 1 (Record was pressed at frame 1)
     keys, _ = keying.read_rotation_keys(bpy.data.actions["Whole"], "mixamorig:LeftArm")
-    covered = int(np.floor((n - 2) / 60.0 * 24.0 + 1e-6)) + 1
+    covered = int(np.floor((n - 2) / 60.0 * 24.0 + 1e-3)) + 1
     assert np.array_equal(keys, 1 + np.arange(covered))
     assert bpy.context.scene.frame_end == max(250, covered)
     assert [t.name for t in setup.obj.animation_data.nla_tracks] == ["Whole"]

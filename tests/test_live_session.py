@@ -9,37 +9,17 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from live_support import Clock, small_model_files
 from mocap_core import (BackgroundSource, BoneMap, LiveEnded, LiveSession, LiveStats, Mounting,
-                        PoseSynthesis, ReplaySource, Retargeter, RigRest, SensorLayout,
-                        TakeSynthesis, armature_bones, build_database, fit_package,
-                        read_sensor_csv, read_take, save_model, load_model, simulate_readings,
-                        synthesis_of, write_sensor_csv)
+                        PoseSynthesis, ReplaySource, Retargeter, RigRest, TakeSynthesis,
+                        armature_bones, load_model, read_sensor_csv, synthesis_of)
 from mocap_core import quat
-from mocap_core.data import cmu_index
-
-
-class Clock:
-    """A settable clock, s."""
-
-    def __init__(self):
-        self.now = 100.0
-
-    def __call__(self):
-        return self.now
 
 
 @pytest.fixture(scope="module")
 def model_files(tmp_path_factory):
     """A knn model of the 2 shortest embedded takes and a sensor CSV of the 3rd."""
-    folder = tmp_path_factory.mktemp("live-model")
-    takes = [info.path for info in sorted(cmu_index(), key=lambda info: info.frames)[:3]]
-    save_model(folder / "model.npz", fit_package("knn", build_database(takes[:2],
-                                                                       progress=False)))
-    motion, _ = read_take(takes[2])
-    layout = SensorLayout.default()
-    frames = simulate_readings(motion, layout, seed=1, fps=60.0)
-    write_sensor_csv(folder / "take.csv", np.arange(len(frames)) / 60.0, frames, layout.names)
-    return SimpleNamespace(model=folder / "model.npz", csv=folder / "take.csv")
+    return small_model_files(tmp_path_factory.mktemp("live-model"))
 
 
 class Rig:

@@ -38,6 +38,7 @@ def build_session(context):
     package = model_package(context)
     setup = rig_setup(package, lambda: scene_bone_map(bpy.context.scene))
     source_settings = settings(context).source
+    scene_setup.check_files(settings(context))  # the panels say which mounts it uses
     return LiveSession(open_source(source_settings, package), synthesis_of(package),
                        RigHandle(armature(context)), setup,
                        mounting=live_mounting(source_settings, package))
