@@ -13,8 +13,9 @@ default startup scene is used)::
     python scripts/batch_synthesize.py --blend scene.blend --model MODEL.npz \\
         --sensors TAKE.csv --armature Armature --output OUT.blend
 
-Each ``--sensors`` file becomes one action on its own NLA track of the armature, keyed from
-the scene's start frame at the scene's frame rate (one key per sensor frame). Action names:
+Each ``--sensors`` file becomes one action on its own NLA track of the armature, keyed on the
+whole frames of the scene from its start frame at its frame rate (the take resampled: a key
+per scene frame). Action names:
 ``--action NAME`` for a single take, ``NAME_<file stem>`` for several; default the file stem.
 Each take's readings are turned into the model's mounting first (``mounts.apply_mounts``): with
 ``--mounts MOUNTS.json`` (from ``calibrate``) for every take, else with each take's own mounts
@@ -95,13 +96,15 @@ def action_names(args):
 
 def target_armature(bpy, args, package, rig):
     """The armature to bake onto, created from the model's skeleton with --create-armature."""
+    from lowcost_mocap.mocap_core import BoneMapError
+
     if args.create_armature:
         return rig.build_armature(package.skeleton, args.armature or "MocapSkeleton",
                                   bpy.context.scene.collection, package.rest_root_position)
     obj = bpy.data.objects.get(args.armature)
     if obj is None or obj.type != 'ARMATURE':
         names = [o.name for o in bpy.data.objects if o.type == 'ARMATURE']
-        raise rig.BoneMapError(f"no armature named {args.armature!r} in the scene "
+        raise BoneMapError(f"no armature named {args.armature!r} in the scene "
                                f"(armatures: {', '.join(names) or 'none'}; "
                                "or pass --create-armature)")
     return obj
@@ -150,7 +153,7 @@ def run(args):
     import bpy
 
     from lowcost_mocap.addon import bake, rig
-    from lowcost_mocap.mocap_core import load_model
+    from lowcost_mocap.mocap_core import BoneMap, load_model
     from lowcost_mocap.mocap_core.commands.arguments import check_outputs
     from lowcost_mocap.mocap_core.fileio import replacing
     from lowcost_mocap.mocap_core.mounts import take_mounts
@@ -170,16 +173,16 @@ def run(args):
     obj = target_armature(bpy, args, package, rig)
     bones = [bone.name for bone in obj.data.bones]
     if args.bone_map is not None:
-        bone_map = rig.BoneMap.load(args.bone_map)
+        bone_map = BoneMap.load(args.bone_map)
     else:
-        bone_map = rig.BoneMap.auto_fill(package.joint_names, bones)
+        bone_map = BoneMap.auto_fill(package.joint_names, bones)
     fps = scene.render.fps / scene.render.fps_base
     baked = []
     poses = synthesized_takes(args)
     for path, name, take_poses in zip(args.sensors, action_names(args), poses):
         mounts, mounts_file = take_mounts(path, package.layout, args.mounts)
         action = bake.bake_sensor_file(obj, package, bone_map, path, name, scene.frame_start, fps,
-                                       mounts=mounts, poses=take_poses)
+                                       mounts=mounts, poses=take_poses, active=False)
         first, last = action.frame_range
         scene.frame_end = max(scene.frame_end, int(last + 0.999))
         baked.append((action.name, path, first, last))

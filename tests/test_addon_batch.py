@@ -1,4 +1,5 @@
-"""The headless batch script end to end, under plain Python with the bpy module."""
+"""The headless batch script end to end, under plain Python with the bpy module: every take
+keyed on whole scene frames, each on its own NLA track."""
 
 import subprocess
 import sys
@@ -14,11 +15,11 @@ from addon_support import (REPO_ROOT, cmu_rig, empty_scene, import_addon, small_
                            temp_dir)
 
 import_addon()
-from lowcost_mocap.addon import bake, keying, rig  # noqa: E402
-from lowcost_mocap.mocap_core import load_model, quat, read_bvh  # noqa: E402
-from lowcost_mocap.mocap_core.sensing.layout import turned_about_limbs  # noqa: E402
-from lowcost_mocap.mocap_core.mounts import Mount, Mounts, apply_mounts, mounts_path  # noqa: E402
-from lowcost_mocap.mocap_core.sensorfile import read_sensor_csv, write_sensor_csv  # noqa: E402
+from lowcost_mocap.addon import keying, rig  # noqa: E402
+from lowcost_mocap.mocap_core import (BoneMap, Mount, Mounts, apply_mounts,  # noqa: E402
+                                      load_model, mounts_path, quat, read_bvh, read_sensor_csv,
+                                      turned_about_limbs, write_sensor_csv)
+from lowcost_mocap.mocap_core.retarget import Y_UP_TO_Z_UP  # noqa: E402
 
 SCRIPT = REPO_ROOT / "scripts" / "batch_synthesize.py"
 
@@ -30,12 +31,21 @@ def run_script(*arguments):
 
 def expected_rotations(obj, package, bone_map, csv_path, mounts=None):
     """What the bake must key: the retargeted synthesizer output of the whole take (its
-    readings turned by ``mounts`` first)."""
+    readings turned by ``mounts`` first), one row per sensor frame."""
     recording = read_sensor_csv(csv_path, layout=package.layout)
-    retargeter = bake.retargeter_for(obj, package, bone_map)
+    retargeter = rig.retargeter_for(obj, package, bone_map)
     frames = apply_mounts(recording.frames, package.layout, mounts)
     poses = package.model.synthesizer().run(frames)
     return retargeter, retargeter.local_rotations(poses), len(recording.frames)
+
+
+def on_samples(keyed, expected, rate=60.0):
+    """The keys that fall on a sample of the take and those samples: at the scene's 24 fps
+    every 2nd frame is on a 60 Hz sample (every 5th)."""
+    fps = bpy.context.scene.render.fps / bpy.context.scene.render.fps_base
+    step = round(2 * rate / fps)
+    assert step == 2 * rate / fps  # the scene's default 24 fps
+    return keyed[::2], expected[::step][:len(keyed[::2])]
 
 
 def test_create_armature_bakes_each_take_and_saves(tmp_path):
@@ -50,15 +60,16 @@ def test_create_armature_bakes_each_take_and_saves(tmp_path):
     tracks = [t.name for t in obj.animation_data.nla_tracks]
     assert tracks == ["Walk_take", "Walk_take.001"]
     package = load_model(model_path)
-    bone_map = rig.BoneMap({j: j for j in package.joint_names})
+    bone_map = BoneMap({j: j for j in package.joint_names})
     retargeter, expected, n = expected_rotations(obj, package, bone_map, csv_path)
     action = bpy.data.actions["Walk_take"]
     fps = bpy.context.scene.render.fps / bpy.context.scene.render.fps_base
+    covered = int(np.floor((n - 1) / 60.0 * fps + 1e-3)) + 1
     for b, name in enumerate(retargeter.bone_names):
         frames, values = keying.read_rotation_keys(action, name)
-        assert np.allclose(frames, bpy.context.scene.frame_start + np.arange(n) / 60.0 * fps,
-                           atol=1e-3)
-        assert np.all(np.abs(np.sum(values * expected[:, b], axis=-1)) > 1 - 1e-5)
+        assert np.array_equal(frames, bpy.context.scene.frame_start + np.arange(covered))
+        keyed, sampled = on_samples(values, quat.make_continuous(expected[:, b]))
+        assert np.all(np.abs(np.sum(keyed * sampled, axis=-1)) > 1 - 1e-5)
 
 
 def test_the_captured_take_stands_beside_the_synthesized_one_in_an_empty_scene(tmp_path):
@@ -78,15 +89,16 @@ def test_the_captured_take_stands_beside_the_synthesized_one_in_an_empty_scene(t
     action = bpy.data.actions[motion.name]
     keys, _ = keying.read_rotation_keys(action, "LeftUpLeg")
     scene = bpy.context.scene
-    assert len(keys) == motion.n_frames and scene.frame_end == int(keys[-1] + 0.999)
-    k = 10  # frame k of the take: the captured armature's world deltas are the BVH's
-    scene.frame_set(int(round(keys[k])), subframe=keys[k] % 1.0)
+    covered = int(np.floor((motion.n_frames - 1) / motion.fps * 24.0 + 1e-3)) + 1
+    assert np.array_equal(keys, 1 + np.arange(covered)) and scene.frame_end == keys[-1]
+    k = 10  # the take's frame k = 2 x 120 / 24 on scene frame 3: the BVH's world deltas
+    scene.frame_set(3)
     names = ["Hips", "LeftUpLeg", "RightForeArm", "Head"]
     posed, rest = world_rotations(captured, names)
     deltas = quat.multiply(posed, quat.conjugate(rest))
     _, world = motion.skeleton.forward_kinematics(motion.root_positions[k:k + 1],
                                                   motion.rotations[k:k + 1])
-    c = rig.Y_UP_TO_Z_UP
+    c = Y_UP_TO_Z_UP
     w = world[0, motion.skeleton.subset_indices(names)]
     expected = quat.multiply(quat.multiply(c, w), quat.conjugate(c))
     assert np.max(quat.angle_between(deltas, expected)) < 1e-3
@@ -99,7 +111,7 @@ def test_bake_onto_a_rig_in_a_blend_with_a_bone_map(tmp_path):
     scene_path = tmp_path / "scene.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(scene_path))
     package = load_model(model_path)
-    bone_map = rig.BoneMap({"LeftArm": "mixamorig:LeftArm", "LeftForeArm": "mixamorig:LeftForeArm"})
+    bone_map = BoneMap({"LeftArm": "mixamorig:LeftArm", "LeftForeArm": "mixamorig:LeftForeArm"})
     map_path = tmp_path / "map.json"
     bone_map.save(map_path)
     output = tmp_path / "hero.blend"
@@ -114,7 +126,8 @@ def test_bake_onto_a_rig_in_a_blend_with_a_bone_map(tmp_path):
     retargeter, expected, n = expected_rotations(obj, package, bone_map, csv_path)
     for b, name in enumerate(retargeter.bone_names):
         _, values = keying.read_rotation_keys(action, name)
-        assert np.all(np.abs(np.sum(values * expected[:, b], axis=-1)) > 1 - 1e-5)
+        keyed, sampled = on_samples(values, quat.make_continuous(expected[:, b]))
+        assert np.all(np.abs(np.sum(keyed * sampled, axis=-1)) > 1 - 1e-5)
 
 
 def test_two_jobs_bake_the_keys_of_one(tmp_path):
@@ -164,7 +177,7 @@ def test_mounts_from_the_option_or_beside_each_take(tmp_path):
     assert result.returncode == 0, result.stderr
     assert f"mounts {mounts_path(own)}" in result.stdout and "mounts" not in \
         result.stdout.split("\n")[0]
-    bone_map = rig.BoneMap({j: j for j in package.joint_names})
+    bone_map = BoneMap({j: j for j in package.joint_names})
     for blend, expectations in ((output, {"take": mounts, "own": mounts}),
                                 (plain, {"take": None, "own": Mounts([mounts.get("left_shin")])})):
         bpy.ops.wm.open_mainfile(filepath=str(blend))
@@ -174,7 +187,8 @@ def test_mounts_from_the_option_or_beside_each_take(tmp_path):
                                                          expected_mounts)
             for b, bone in enumerate(retargeter.bone_names):
                 _, values = keying.read_rotation_keys(bpy.data.actions[name], bone)
-                assert np.all(np.abs(np.sum(values * expected[:, b], axis=-1)) > 1 - 1e-5)
+                keyed, sampled = on_samples(values, quat.make_continuous(expected[:, b]))
+                assert np.all(np.abs(np.sum(keyed * sampled, axis=-1)) > 1 - 1e-5)
     result = run_script("--model", model_path, "--sensors", csv_path, "--create-armature",
                         "--mounts", tmp_path / "none.json", "--output", tmp_path / "never.blend")
     assert result.returncode == 2 and "none.json: cannot read the sensor mounts" in result.stderr

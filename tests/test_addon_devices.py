@@ -69,21 +69,18 @@ def scene(monkeypatch):
 
 
 def run_scan(context):
-    """Start a Scan and drive the operator's modal() with TIMER events until it finishes."""
-    scan = devices.start_scan(context)
+    """Start a Scan through its operator and call its timer function (timers never fire in
+    background mode) until it stops -> the Scan's report."""
+    assert bpy.ops.lowcost_mocap.devices_scan() == {'FINISHED'}  # returns: a timer polls it
+    scan = runtime.state.scan
     assert scan is not None and runtime.state.scanning
-    reports = []
-    operator = SimpleNamespace(_scan=scan, report=lambda kind, text: reports.append((kind, text)))
-    operator._timer = context.window_manager.event_timer_add(0.1, window=context.window)
-    operator._end = lambda ctx: devices.LOWCOST_MOCAP_OT_devices_scan._end(operator, ctx)
-    modal = devices.LOWCOST_MOCAP_OT_devices_scan.modal
+    assert not bpy.ops.lowcost_mocap.devices_scan.poll()
     deadline = time.monotonic() + 10.0
-    while modal(operator, context, SimpleNamespace(type='TIMER')) != {'FINISHED'}:
+    while devices.poll_scan(scan, context.scene.name) is not None:
         assert time.monotonic() < deadline
-        assert modal(operator, context, SimpleNamespace(type='MOUSEMOVE')) == {'PASS_THROUGH'}
         time.sleep(0.02)
-    assert operator._timer is None and not runtime.state.scanning
-    return reports
+    assert not runtime.state.scanning
+    return [devices.scan_report()]
 
 
 def test_scan_without_remotes_shows_the_setup_hints(scene):

@@ -1,4 +1,7 @@
-"""Registering and unregistering everything (bpy 4.5.15 hangs at exit if anything stays)."""
+"""Registering and unregistering everything (bpy 4.5.15 hangs at exit if anything stays); the
+conventions: every bl_idname under the manifest's id, 'UNDO' on every operator that changes
+data, background work on timers, the panels' layout (the first-run path on top, the long parts
+in closed subpanels), greyed-out buttons saying what is missing."""
 
 from types import SimpleNamespace
 
@@ -7,11 +10,18 @@ import pytest
 bpy = pytest.importorskip("bpy")  # without bpy the add-on tests are skipped
 
 from addon_support import remove_addon_temp_dir  # noqa: F401  (session fixture)
-from addon_support import PanelRecorder, empty_scene, import_addon
+from addon_support import REPO_ROOT, PanelRecorder, empty_scene, import_addon
 
 addon = import_addon()
 from lowcost_mocap.addon import operators, panels, properties, runtime  # noqa: E402
-from lowcost_mocap.addon.training import TrainingJob  # noqa: E402
+from lowcost_mocap.mocap_core import TrainingJob  # noqa: E402
+
+#: The operators that change Blender data, each in an undo step of its own.
+CHANGING_DATA = {"load_model", "try_demo", "calibrate", "calibration_forget", "bone_map_auto",
+                 "bone_map_load", "create_armature", "record_stop", "live_stop", "bake",
+                 "devices_default_assignment", "assignment_load"}
+#: The only modal operators: where Esc matters (Blender does not autosave while one runs).
+MODAL = {"live", "bake"}
 
 
 def registered(cls):
@@ -41,16 +51,52 @@ def test_every_concern_has_its_own_property_group():
             "MocapLiveSettings", "MocapBakeSettings"} <= groups
 
 
-def test_operators_report_missing_settings_instead_of_failing():
+def test_every_operator_is_under_the_manifests_id_and_changing_data_is_undoable():
+    manifest = (REPO_ROOT / "blender_manifest.toml").read_text(encoding="utf-8")
+    assert 'id = "lowcost_mocap"' in manifest
+    names = {op.bl_idname.split(".", 1)[1]: op for op in operators.CLASSES}
+    assert all(op.bl_idname.startswith("lowcost_mocap.") for op in operators.CLASSES)
+    assert CHANGING_DATA <= set(names)
+    for name in CHANGING_DATA:
+        assert 'UNDO' in getattr(names[name], "bl_options", set()), name
+    modal = {name for name, op in names.items() if hasattr(op, "modal")}
+    assert modal == MODAL  # training, scan and calibration are polled by timers
+
+
+def test_the_manifest_asks_for_every_permission_the_add_on_uses():
+    manifest = (REPO_ROOT / "blender_manifest.toml").read_text(encoding="utf-8")
+    permissions = manifest.split("[permissions]", 1)[1].split("[", 1)[0]
+    assert "files =" in permissions and "clipboard =" in permissions  # Copy Setup Steps
+    assert 'blender_version_min = "4.2.0"' in manifest
+    assert 'blender_version_max = "5.4.0"' in manifest
+
+
+def test_the_tab_opens_on_getting_started_and_the_long_parts_are_closed_subpanels():
+    order = [panel.bl_label for panel in panels.CLASSES if not getattr(panel, "bl_parent_id", "")]
+    assert order == ["Getting Started", "Model", "Source", "Rig", "Live", "Bake"]
+    closed = {panel.bl_label: panel.bl_parent_id for panel in panels.CLASSES
+              if 'DEFAULT_CLOSED' in getattr(panel, "bl_options", set())}
+    assert closed == {"Training": "VIEW3D_PT_mocap_model",
+                      "Strapping Guide": "VIEW3D_PT_mocap_source",
+                      "Bone Map": "VIEW3D_PT_mocap_rig"}
+
+
+def test_buttons_are_greyed_out_saying_what_is_missing():
     empty_scene()
     addon.register()
     try:
-        for operator in (bpy.ops.lowcost_mocap.bake, bpy.ops.lowcost_mocap.load_model, bpy.ops.lowcost_mocap.bone_map_auto,
-                         bpy.ops.lowcost_mocap.create_armature):
-            with pytest.raises(RuntimeError, match="choose (a|the)"):
+        for operator, missing in ((bpy.ops.lowcost_mocap.bake, "No model yet"),
+                                  (bpy.ops.lowcost_mocap.live, "No model yet"),
+                                  (bpy.ops.lowcost_mocap.bone_map_auto, "No model yet"),
+                                  (bpy.ops.lowcost_mocap.create_armature, "No model yet"),
+                                  (bpy.ops.lowcost_mocap.try_demo, "no pretrained model"),
+                                  (bpy.ops.lowcost_mocap.record_start, "Start Live first"),
+                                  (bpy.ops.lowcost_mocap.live_stop, "Live is not running"),
+                                  (bpy.ops.lowcost_mocap.train_cancel, "No training")):
+            assert not operator.poll()
+            with pytest.raises(RuntimeError, match=missing):
                 operator()
-        assert not bpy.ops.lowcost_mocap.live_stop.poll()
-        assert not bpy.ops.lowcost_mocap.record_start.poll()
+        assert bpy.ops.lowcost_mocap.train_default_model.poll()
     finally:
         addon.unregister()
 
@@ -72,8 +118,9 @@ def test_panels_draw_existing_properties_and_operators():
             for panel in panels.CLASSES:
                 panel.draw(SimpleNamespace(layout=recorder), bpy.context)
         drawn = recorder.drawn
-        assert {"lowcost_mocap.live", "lowcost_mocap.bake", "lowcost_mocap.train_model", "lowcost_mocap.devices_scan",
-                "lowcost_mocap.bone_map_auto", "lowcost_mocap.record_start", "progress"} <= set(drawn)
+        assert {"lowcost_mocap.live", "lowcost_mocap.bake", "lowcost_mocap.train_model",
+                "lowcost_mocap.devices_scan", "lowcost_mocap.bone_map_auto",
+                "lowcost_mocap.record_start", "lowcost_mocap.try_demo", "progress"} <= set(drawn)
         assert drawn.count("bone") >= 3 * 21  # one bone field per joint of the model
     finally:
         runtime.state.training = None

@@ -1,5 +1,6 @@
 """Runtime state stays out of the .blend: a file saved mid-training, mid-scan and live, opened
-again, shows nothing running; a training whose file was replaced still ends cleanly."""
+again, shows nothing running; a training whose file was replaced ends cleanly; a file load
+clears the last file's messages but for what the load itself ended."""
 
 import json
 import os
@@ -19,9 +20,9 @@ from lowcost_mocap.addon import panels, properties, runtime  # noqa: E402
 from lowcost_mocap.addon.operators import devices  # noqa: E402
 from lowcost_mocap.addon.operators import model as model_operators  # noqa: E402
 from lowcost_mocap.addon.operators.common import show_sensor_status  # noqa: E402
-from lowcost_mocap.addon.training import TrainingJob  # noqa: E402
+from lowcost_mocap.addon.operators import live as live_operators  # noqa: E402
+from lowcost_mocap.mocap_core import ScannedRemote, SensorStatus, TrainingJob  # noqa: E402
 from lowcost_mocap.mocap_core.devices import hid_transport  # noqa: E402
-from lowcost_mocap.mocap_core.devices.sources import SensorStatus  # noqa: E402
 
 #: What the add-on kept in the .blend before this state became runtime state.
 RUNTIME_NAMES = {"training", "progress", "status", "scanning", "scanned", "scan_message",
@@ -45,7 +46,7 @@ for panel in (panels.VIEW3D_PT_mocap_model, panels.VIEW3D_PT_mocap_source):
 print(json.dumps({{"training": runtime.state.training is not None,
                    "scanning": runtime.state.scanning, "drawn": recorder.drawn,
                    "texts": recorder.operator_texts,
-                   "train_poll": model.LOWCOST_MOCAP_OT_train_model.poll(bpy.context),
+                   "train_poll": model.LOWCOST_MOCAP_OT_train_default_model.poll(bpy.context),
                    "scan_poll": devices.LOWCOST_MOCAP_OT_devices_scan.poll(bpy.context),
                    "kind": bpy.context.scene.lowcost_mocap.source.kind,
                    "serials": [r.serial for r in bpy.context.scene.lowcost_mocap.source.sensors]}}))
@@ -112,27 +113,35 @@ def test_a_file_saved_mid_training_mid_scan_and_live_reopens_with_nothing_runnin
         addon.unregister()
 
 
-def test_a_training_whose_file_was_replaced_stops_and_frees_the_train_buttons(registered):
-    """Opening another file cancels the Train operator (Blender does, for every modal
-    operator): its child process is stopped and no model file is written."""
+def test_opening_a_file_stops_a_training_and_frees_the_train_buttons(registered):
+    """Opening another file cancels the training (its model would be loaded into the old
+    file's settings): its child process is stopped, no model file is written, its timer stops,
+    and the new file's Model panel says why."""
     output = temp_dir() / "unwatched.npz"
     job = model_operators.start_job(bpy.context, TrainingJob(shortest_takes(2), "knn", {},
                                                              output))
-    removed = []
-    operator = SimpleNamespace(_timer="timer")
-    context = SimpleNamespace(window_manager=SimpleNamespace(
-        event_timer_remove=lambda timer: removed.append(timer)))
-    model_operators.LOWCOST_MOCAP_OT_train_model.cancel(operator, context)
-    assert removed == ["timer"] and operator._timer is None
+    runtime.state.model_status = "training: reading data"
+    bpy.ops.wm.read_homefile(use_empty=True)
     assert job.finished and job.cancelled and job.process.returncode is not None
-    assert runtime.state.training is None and model_operators.LOWCOST_MOCAP_OT_train_model.poll(
+    assert model_operators.poll_training(job, "Scene") is None  # its timer stops
+    assert runtime.state.training is None and model_operators.LOWCOST_MOCAP_OT_train_default_model.poll(
         bpy.context)
-    assert runtime.state.model_status == "training cancelled"
+    assert runtime.state.model_status == "training cancelled: another file was opened"
     assert not output.exists() and bpy.context.scene.lowcost_mocap.model.filepath == ""
 
 
+def test_a_file_load_clears_the_last_files_messages(registered):
+    runtime.state.model_status = "knn model, 21 joints, 8 sensors"
+    runtime.state.bake_status = "baked take.csv into 'Mocap'"
+    runtime.state.live_ran = True
+    runtime.state.ended = live_operators.EndedRun("Stop Live was pressed", None)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    assert runtime.state.model_status == "" and runtime.state.bake_status == ""
+    assert runtime.state.ended is None and not runtime.state.live_ran
+
+
 def test_unregister_forgets_the_runtime_state(registered):
-    runtime.state.remotes = [runtime.ScannedRemote(serial="x", path="/dev/hidraw0", player=1)]
+    runtime.state.remotes = [ScannedRemote(serial="x", path="/dev/hidraw0", player=1)]
     runtime.state.scan_message = "hints"
     runtime.state.model_status = "knn model"
     runtime.state.sensor_status = {"left_forearm": SensorStatus("left_forearm", True, False,
