@@ -12,7 +12,9 @@ and ``--backlog`` new frames per tick (an interface drawing at 60 / backlog Hz),
 in real time so the recording thread keeps up; beside it, what synthesizing that backlog on the
 main thread costs (what the tick did before recording moved to its own thread). Bake:
 ``bake.bake_frames`` of 10,000 sensor frames (the take's frames repeated), split into synthesis
-and retarget + keying.
+and retarget + keying on whole frames; and the Bake operator's way, the synthesis on its thread
+(``TakeSynthesis``) while the main thread wakes every 10 ms as Blender's event loop does: the
+longest the main thread waited for its turn (what a redraw would have waited).
 """
 
 import argparse
@@ -45,9 +47,9 @@ def parse_args(argv):
 
 def trained_package(args, folder):
     """The model package to benchmark, and the sensor CSV of a take it was not trained on."""
-    from lowcost_mocap.mocap_core import (build_database, fit_package, load_model, read_take,
-                                          save_model, simulate_readings, write_sensor_csv)
-    from lowcost_mocap.mocap_core.data import cmu_index
+    from lowcost_mocap.mocap_core import (build_database, cmu_index, fit_package, load_model,
+                                          read_take, save_model, simulate_readings,
+                                          write_sensor_csv)
 
     takes = [info.path for info in sorted(cmu_index(), key=lambda info: info.frames)]
     model_path = args.model
@@ -81,12 +83,13 @@ class StepClock:
 def bench_live(package, csv_path, obj, bone_map, ticks):
     """Median and 95th percentile of ``LiveSession.tick()`` in ms, one new frame per tick
     (the replay at ``csv_path`` holds at least ``ticks`` frames)."""
-    from lowcost_mocap.addon.live import LiveSession, RigHandle, rig_setup
-    from lowcost_mocap.mocap_core.devices.sources import ReplaySource
+    from lowcost_mocap.addon.rig import RigHandle, rig_setup
+    from lowcost_mocap.mocap_core import LiveSession, ReplaySource, synthesis_of
 
     clock = StepClock()
     source = ReplaySource(str(csv_path), layout=package.layout, realtime=True, clock=clock)
-    session = LiveSession(source, package.model, RigHandle(obj), rig_setup(package, bone_map))
+    session = LiveSession(source, synthesis_of(package), RigHandle(obj),
+                          rig_setup(package, bone_map))
     session.start()
     durations = []
     for tick in range(ticks):
@@ -105,12 +108,13 @@ def bench_live_recording(package, csv_path, obj, bone_map, ticks, backlog, folde
     """``LiveSession.tick()`` while recording (or not, ``record``: the baseline), ``backlog``
     new frames per tick, paced in real time: its median, 95th percentile and maximum in ms, and
     the median ms of synthesizing and retargeting such a backlog on the main thread."""
-    from lowcost_mocap.addon.live import LiveSession, RigHandle, rig_setup
-    from lowcost_mocap.mocap_core.devices.sources import ReplaySource
+    from lowcost_mocap.addon.rig import RigHandle, rig_setup
+    from lowcost_mocap.mocap_core import LiveSession, ReplaySource, synthesis_of
 
     clock = StepClock()
     source = ReplaySource(str(csv_path), layout=package.layout, realtime=True, clock=clock)
-    session = LiveSession(source, package.model, RigHandle(obj), rig_setup(package, bone_map))
+    session = LiveSession(source, synthesis_of(package), RigHandle(obj),
+                          rig_setup(package, bone_map))
     session.start()
     session.tick()
     if record:
@@ -139,8 +143,7 @@ def bench_live_recording(package, csv_path, obj, bone_map, ticks, backlog, folde
 
 def bench_tick_parts(package, frames, obj, bone_map, ticks):
     """Median ms of the tick's parts: synthesizer step, retarget, pose write."""
-    from lowcost_mocap.addon.bake import retargeter_for
-    from lowcost_mocap.addon.rig import PoseWriter
+    from lowcost_mocap.addon.rig import PoseWriter, retargeter_for
 
     synthesizer = package.model.synthesizer()
     retargeter = retargeter_for(obj, package, bone_map)
@@ -161,24 +164,50 @@ def bench_tick_parts(package, frames, obj, bone_map, ticks):
 
 
 def bench_bake(package, frames, obj, bone_map, n_frames):
-    """Seconds to bake ``n_frames`` sensor frames: (total, synthesis, retarget + keys)."""
+    """Seconds to bake ``n_frames`` sensor frames: (total, synthesis, retarget + keys, bones
+    keyed)."""
     from lowcost_mocap.addon import bake, keying
-    from lowcost_mocap.mocap_core import quat
+    from lowcost_mocap.addon.rig import retargeter_for
+    from lowcost_mocap.mocap_core import PoseSynthesis
 
     repeated = np.resize(frames, (n_frames, frames.shape[1])).astype(np.float32)
     times = np.arange(n_frames) / 60.0
-    retargeter = bake.retargeter_for(obj, package, bone_map)
+    retargeter = retargeter_for(obj, package, bone_map)
     started = time.perf_counter()
-    action = bake.bake_frames(obj, package, retargeter, times, repeated, "BenchTake", 1, 60.0)
+    action = bake.bake_frames(obj, package, retargeter, times, repeated, "BenchTake", 1, 24.0)
     total = time.perf_counter() - started
     started = time.perf_counter()
-    poses = bake.synthesize(package, repeated)
+    poses, roots = PoseSynthesis(package).run(repeated)
     synthesis = time.perf_counter() - started
     started = time.perf_counter()
-    rotations = quat.make_continuous(retargeter.local_rotations(poses))
-    keying.bake_rotations(obj, "BenchTake2", retargeter.bone_names, 1 + times * 60.0, rotations)
-    keys = time.perf_counter() - started
-    return total, synthesis, keys, len(keying.action_fcurves(action)) // 4
+    keys = bake.take_keys(retargeter, times, poses, roots, 1, 24.0)
+    bake.key_synthesized(obj, retargeter, keys, "BenchTake2")
+    keying_s = time.perf_counter() - started
+    return total, synthesis, keying_s, len(keying.action_fcurves(action)) // 4
+
+
+#: How often the stand-in event loop wakes during the threaded bake, s (Blender's timers and
+#: redraws come about this often).
+LOOP_INTERVAL_S = 0.01
+
+
+def bench_threaded_bake(package, frames, n_frames):
+    """The Bake operator's synthesis on its thread while the main thread wakes every
+    :data:`LOOP_INTERVAL_S`: ``(seconds, longest wait of the main thread ms, wakes/s)``."""
+    from lowcost_mocap.mocap_core import TakeSynthesis
+
+    repeated = np.resize(frames, (n_frames, frames.shape[1])).astype(np.float32)
+    times = np.arange(n_frames) / 60.0
+    started = time.perf_counter()
+    synthesis = TakeSynthesis(package, lambda: (times, repeated)).start()
+    last, longest, wakes = started, 0.0, 0
+    while not synthesis.finished:
+        time.sleep(LOOP_INTERVAL_S)
+        now = time.perf_counter()
+        longest, last, wakes = max(longest, now - last - LOOP_INTERVAL_S), now, wakes + 1
+    seconds = time.perf_counter() - started
+    assert synthesis.error is None, synthesis.error
+    return seconds, longest * 1000.0, wakes / seconds
 
 
 def main(argv=None):
@@ -188,11 +217,12 @@ def main(argv=None):
     import bpy
 
     from lowcost_mocap.addon import rig
+    from lowcost_mocap.mocap_core import BoneMap
 
     package, csv_path, frames = trained_package(args, folder)
     bpy.ops.wm.read_homefile(use_empty=True)
     obj = rig.build_armature(package.skeleton, "BenchRig", bpy.context.scene.collection)
-    bone_map = rig.BoneMap({j: j for j in package.joint_names})
+    bone_map = BoneMap.identity(package.joint_names)
     print(f"bpy {bpy.app.version_string}, model {package.method}, "
           f"{len(package.joint_names)} joints, {len(package.layout.names)} sensors")
     median, p95, n_bones = bench_live(package, csv_path, obj, bone_map, args.ticks)
@@ -210,7 +240,12 @@ def main(argv=None):
     print("  tick parts (median ms): " + ", ".join(f"{k} {v:.3f}" for k, v in parts.items()))
     total, synthesis, keys, keyed = bench_bake(package, frames, obj, bone_map, args.bake_frames)
     print(f"bake {args.bake_frames} frames onto {keyed} bones: {total:.2f} s "
-          f"(synthesis {synthesis:.2f} s, retarget + keys {keys:.2f} s; target <= 2 s)")
+          f"(synthesis {synthesis:.2f} s, retarget + whole-frame keys {keys:.2f} s; target "
+          "<= 2 s)")
+    seconds, longest, rate = bench_threaded_bake(package, frames, args.bake_frames)
+    print(f"bake's synthesis on its thread: {seconds:.2f} s; the main thread woke "
+          f"{rate:.0f} times/s (asked {1 / LOOP_INTERVAL_S:.0f}), waited at most {longest:.0f} ms "
+          "for its turn")
     shutil.rmtree(folder, ignore_errors=True)
     return 0
 
