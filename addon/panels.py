@@ -1,6 +1,7 @@
-"""The 3D Viewport sidebar tab "Mocap": Getting Started, Model (Training closed beneath it),
-Source (Calibration; the Strapping Guide closed beneath it), Rig (the Bone Map closed beneath
-it), Live, Bake.
+"""The 3D Viewport sidebar tab "Mocap": Getting Started, Model (with its Training subpanel),
+Source (Calibration, the Strapping Guide subpanel), Rig (the Bone Map subpanel), Live, Bake. The
+subpanels are Blender's layout panels, closed at first: their open state is a setting
+(``show_training``, ``show_strapping``, ``show_bone_map``), so a script can open them too.
 
 Drawing reads the settings and the runtime state only: no file is read or looked up while a
 panel draws (:mod:`.scene_setup` looks files up when they are chosen or a file is loaded).
@@ -192,39 +193,38 @@ class VIEW3D_PT_mocap_model(MocapPanel, bpy.types.Panel):
             draw_training_progress(layout, context)
         elif runtime.state.model_status:
             draw_lines(layout, context, runtime.state.model_status)
+        header, body = layout.panel_prop(model, "show_training")
+        header.label(text="Training", icon='MODIFIER')
+        if body is not None:
+            draw_training(body, context, model)
 
 
-class VIEW3D_PT_mocap_training(MocapPanel, bpy.types.Panel):
-    bl_label = "Training"
-    bl_parent_id = "VIEW3D_PT_mocap_model"
-    bl_options = {'DEFAULT_CLOSED'}
-
-    def draw(self, context):
-        model = context.scene.lowcost_mocap.model
-        layout = self.layout
-        box = layout.box()
-        box.label(text="Default Model", icon='ARMATURE_DATA')
-        draw_lines(box, context, f"{DEFAULT_METHOD} on the embedded CMU takes")
-        estimate = runtime.state.training_estimate_s
-        info = runtime.state.bundled_info or {}
-        if estimate is not None:
-            draw_lines(box, context, f"Takes about {duration_text(estimate)} on this computer")
-        elif info.get("stage_seconds"):
-            seconds = sum(info["stage_seconds"].values())
-            draw_lines(box, context, f"Took {duration_text(seconds)} on the build machine; "
-                       "Train Default Model says how long here before it starts")
-        draw_path(box, model, "default_output")
-        box.operator("lowcost_mocap.train_default_model", icon='PLAY')
-        box = layout.box()
-        box.label(text="Train", icon='MODIFIER')
-        draw_path(box, model, "train_input")
-        box.prop(model, "method")
-        column = box.column(align=True)
-        fields = getattr(model.train_params, model.method)
-        for option in METHODS[model.method].options():
-            draw_training_field(column, fields, option)
-        box.prop(model, "seed")
-        box.operator("lowcost_mocap.train_model", icon='PLAY')
+def draw_training(layout, context, model):
+    """The Training subpanel: Train Default Model (how long it takes here) and Train with a
+    method's own parameters."""
+    box = layout.box()
+    box.label(text="Default Model", icon='ARMATURE_DATA')
+    draw_lines(box, context, f"{DEFAULT_METHOD} on the embedded CMU takes")
+    estimate = runtime.state.training_estimate_s
+    info = runtime.state.bundled_info or {}
+    if estimate is not None:
+        draw_lines(box, context, f"Takes about {duration_text(estimate)} on this computer")
+    elif info.get("stage_seconds"):
+        seconds = sum(info["stage_seconds"].values())
+        draw_lines(box, context, f"Took {duration_text(seconds)} on the build machine; "
+                   "Train Default Model says how long here before it starts")
+    draw_path(box, model, "default_output")
+    box.operator("lowcost_mocap.train_default_model", icon='PLAY')
+    box = layout.box()
+    box.label(text="Train", icon='PLAY')
+    draw_path(box, model, "train_input")
+    box.prop(model, "method")
+    column = box.column(align=True)
+    fields = getattr(model.train_params, model.method)
+    for option in METHODS[model.method].options():
+        draw_training_field(column, fields, option)
+    box.prop(model, "seed")
+    box.operator("lowcost_mocap.train_model", icon='PLAY')
 
 
 def draw_training_field(layout, fields, option):
@@ -263,6 +263,10 @@ class VIEW3D_PT_mocap_source(MocapPanel, bpy.types.Panel):
         else:
             draw_wii(layout, context, source)
         draw_calibration(layout, context, source)
+        header, body = layout.panel_prop(source, "show_strapping")
+        header.label(text="Strapping Guide", icon='ARMATURE_DATA')
+        if body is not None:
+            draw_strapping(body, context, context.scene.lowcost_mocap)
 
 
 def draw_calibration(layout, context, source):
@@ -345,46 +349,38 @@ def strapping_icon():
         else 0
 
 
-class VIEW3D_PT_mocap_strapping(MocapPanel, bpy.types.Panel):
-    """The recommended strapping (the one the model is trained with): the picture, and per
-    sensor its number in the picture, the remote carrying it, the device and where and which
-    way it is strapped."""
-
-    bl_label = "Strapping Guide"
-    bl_parent_id = "VIEW3D_PT_mocap_source"
-    bl_options = {'DEFAULT_CLOSED'}
-
-    def draw(self, context):
-        scene_settings = context.scene.lowcost_mocap
-        layout = self.layout
-        region = getattr(context, "region", None)
-        wide = region is not None and region.width >= SIDE_BY_SIDE_PX * \
-            context.preferences.system.ui_scale
-        if wide:
-            split = layout.split(factor=0.45)
-            picture, text = split.column(), split.column()
-        else:
-            picture = text = layout.column()
-        icon = strapping_icon()
-        if icon:
-            picture.template_icon(icon_value=icon, scale=STRAPPING_SCALE)
-        share = 0.55 if wide else 1.0
-        draw_lines(text, context, "Straps about 4 cm wide. Nunchuk cables run over the elbow "
-                   "or knee to their remote's port. The numbers are the picture's.", share=share)
-        package = current_model(scene_settings)
-        remotes = {row.name: row.remote for row in scene_settings.source.sensors}
-        sensors = (package.layout if package else SensorLayout.default()).sensors
-        for index, spec in enumerate(sensors):
-            column = text.column(align=True)
-            column.label(text=f"{index + 1}. {spec.name}: remote "
-                              f"{remotes.get(spec.name, index // 2 + 1)}")
-            words = strapping_words(spec.bone, spec.device)
-            if words is None:
-                column.label(text="as the model's layout says", icon='BLANK1')
-                continue
-            device, where, how = words
-            draw_lines(column, context, f"{device} on the {where}", 'BLANK1', share)
-            draw_lines(column, context, how, 'BLANK1', share)
+def draw_strapping(layout, context, scene_settings):
+    """The Strapping Guide: the recommended strapping (the one the model is trained with) as a
+    picture beside its text (above it in a narrow sidebar): per sensor its number in the
+    picture, the remote carrying it, the device and where and which way it is strapped."""
+    region = getattr(context, "region", None)
+    wide = region is not None and region.width >= SIDE_BY_SIDE_PX * \
+        context.preferences.system.ui_scale
+    if wide:
+        split = layout.split(factor=0.45)
+        picture, text = split.column(), split.column()
+    else:
+        picture = text = layout.column()
+    icon = strapping_icon()
+    if icon:
+        picture.template_icon(icon_value=icon, scale=STRAPPING_SCALE)
+    share = 0.55 if wide else 1.0
+    draw_lines(text, context, "Straps about 4 cm wide. Nunchuk cables run over the elbow or "
+               "knee to their remote's port. The numbers are the picture's.", share=share)
+    package = current_model(scene_settings)
+    remotes = {row.name: row.remote for row in scene_settings.source.sensors}
+    sensors = (package.layout if package else SensorLayout.default()).sensors
+    for index, spec in enumerate(sensors):
+        column = text.column(align=True)
+        column.label(text=f"{index + 1}. {spec.name}: remote "
+                          f"{remotes.get(spec.name, index // 2 + 1)}")
+        words = strapping_words(spec.bone, spec.device)
+        if words is None:
+            column.label(text="as the model's layout says", icon='BLANK1')
+            continue
+        device, where, how = words
+        draw_lines(column, context, f"{device} on the {where}", 'BLANK1', share)
+        draw_lines(column, context, how, 'BLANK1', share)
 
 
 def draw_wii(layout, context, source):
@@ -473,30 +469,27 @@ class VIEW3D_PT_mocap_rig(MocapPanel, bpy.types.Panel):
         column.operator("lowcost_mocap.create_armature", icon='ARMATURE_DATA')
         column.operator("lowcost_mocap.bone_map_auto", icon='AUTO')
         mapped = sum(1 for item in rig.bone_map if item.bone)
-        if len(rig.bone_map):
-            layout.label(text=f"{mapped} of {len(rig.bone_map)} joints mapped (Bone Map)")
+        header, body = layout.panel_prop(rig, "show_bone_map")
+        header.label(text=f"Bone Map: {mapped} of {len(rig.bone_map)} joints"
+                     if len(rig.bone_map) else "Bone Map", icon='BONE_DATA')
+        if body is not None:
+            draw_bone_map(body, rig)
 
 
-class VIEW3D_PT_mocap_bone_map(MocapPanel, bpy.types.Panel):
-    bl_label = "Bone Map"
-    bl_parent_id = "VIEW3D_PT_mocap_rig"
-    bl_options = {'DEFAULT_CLOSED'}
-
-    def draw(self, context):
-        rig = context.scene.lowcost_mocap.rig
-        layout = self.layout
-        row = layout.row(align=True)
-        row.operator("lowcost_mocap.bone_map_load", text="Load Map", icon='FILEBROWSER')
-        row.operator("lowcost_mocap.bone_map_save", text="Save Map", icon='FILE_TICK')
-        obj = rig.armature
-        column = layout.column(align=True)
-        for item in rig.bone_map:
-            split = column.split(factor=BONE_LABEL_SHARE, align=True)
-            split.label(text=item.name)
-            if obj is not None:
-                split.prop_search(item, "bone", obj.data, "bones", text="")
-            else:
-                split.prop(item, "bone", text="")
+def draw_bone_map(layout, rig):
+    """The Bone Map subpanel: presets, and a row per model joint with its rig bone."""
+    row = layout.row(align=True)
+    row.operator("lowcost_mocap.bone_map_load", text="Load Map", icon='FILEBROWSER')
+    row.operator("lowcost_mocap.bone_map_save", text="Save Map", icon='FILE_TICK')
+    obj = rig.armature
+    column = layout.column(align=True)
+    for item in rig.bone_map:
+        split = column.split(factor=BONE_LABEL_SHARE, align=True)
+        split.label(text=item.name)
+        if obj is not None:
+            split.prop_search(item, "bone", obj.data, "bones", text="")
+        else:
+            split.prop(item, "bone", text="")
 
 
 # ----------------------------------------------------------------------------- live
@@ -599,6 +592,5 @@ class VIEW3D_PT_mocap_bake(MocapPanel, bpy.types.Panel):
         box.operator("lowcost_mocap.bake_cancel", icon='CANCEL')
 
 
-CLASSES = (VIEW3D_PT_mocap_start, VIEW3D_PT_mocap_model, VIEW3D_PT_mocap_training,
-           VIEW3D_PT_mocap_source, VIEW3D_PT_mocap_strapping, VIEW3D_PT_mocap_rig,
-           VIEW3D_PT_mocap_bone_map, VIEW3D_PT_mocap_live, VIEW3D_PT_mocap_bake)
+CLASSES = (VIEW3D_PT_mocap_start, VIEW3D_PT_mocap_model, VIEW3D_PT_mocap_source,
+           VIEW3D_PT_mocap_rig, VIEW3D_PT_mocap_live, VIEW3D_PT_mocap_bake)

@@ -83,6 +83,8 @@ class MocapModelSettings(bpy.types.PropertyGroup):
         name="Default Model File", subtype='FILE_PATH',
         description="Where Train Default Model writes its model (empty: the add-on's folder in "
                     "Blender's user data)")
+    show_training: BoolProperty(name="Training", default=False,
+                                description="Show the training settings")
 
 
 def _pin_remote(self, context):
@@ -163,6 +165,8 @@ class MocapSourceSettings(bpy.types.PropertyGroup):
         name="Calibration Recording", subtype='FILE_PATH',
         description="Sensor CSV of the calibration routine, recorded with the straps of the "
                     "replayed files (Calibrate reads it at once)")
+    show_strapping: BoolProperty(name="Strapping Guide", default=False,
+                                 description="Show where and which way to strap each sensor on")
     sensors: CollectionProperty(type=MocapSensorRow)
     assignment_path: StringProperty(name="Assignment", subtype='FILE_PATH',
                                     description="Sensor assignment file (.json)")
@@ -186,7 +190,8 @@ class MocapRigSettings(bpy.types.PropertyGroup):
                               description="Armature driven and baked onto (its bone map is "
                                           "filled from its bone names when chosen)")
     bone_map: CollectionProperty(type=MocapBoneMapItem)
-    bone_map_index: IntProperty(default=0)
+    show_bone_map: BoolProperty(name="Bone Map", default=False,
+                                description="Show which rig bone each model joint drives")
     preset_path: StringProperty(name="Preset", subtype='FILE_PATH',
                                 description="Bone map preset (.json)")
 

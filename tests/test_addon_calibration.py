@@ -367,11 +367,11 @@ def test_calibration_runtime_state_is_never_saved_in_the_blend(scene):
 
 
 def test_the_strapping_guide_names_every_sensors_place_beside_its_picture(scene):
-    assert panels.VIEW3D_PT_mocap_strapping.bl_options == {'DEFAULT_CLOSED'}
-    assert panels.VIEW3D_PT_mocap_strapping.bl_parent_id == "VIEW3D_PT_mocap_source"
+    closed = draw_source_panel().labels
+    assert "Strapping Guide" in closed and "1. left_forearm: remote 1" not in closed
+    scene.source.show_strapping = True  # opened
     scene.source.sensors[4].remote = 2  # the remote the row says
-    recorder = PanelRecorder()
-    panels.VIEW3D_PT_mocap_strapping.draw(SimpleNamespace(layout=recorder), bpy.context)
+    recorder = draw_source_panel()
     labels = recorder.labels
     text = " ".join(labels)
     assert "strapping" in runtime.state.previews  # the picture (drawn where there is a GPU)

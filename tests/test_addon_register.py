@@ -72,13 +72,23 @@ def test_the_manifest_asks_for_every_permission_the_add_on_uses():
 
 
 def test_the_tab_opens_on_getting_started_and_the_long_parts_are_closed_subpanels():
-    order = [panel.bl_label for panel in panels.CLASSES if not getattr(panel, "bl_parent_id", "")]
-    assert order == ["Getting Started", "Model", "Source", "Rig", "Live", "Bake"]
-    closed = {panel.bl_label: panel.bl_parent_id for panel in panels.CLASSES
-              if 'DEFAULT_CLOSED' in getattr(panel, "bl_options", set())}
-    assert closed == {"Training": "VIEW3D_PT_mocap_model",
-                      "Strapping Guide": "VIEW3D_PT_mocap_source",
-                      "Bone Map": "VIEW3D_PT_mocap_rig"}
+    assert [panel.bl_label for panel in panels.CLASSES] == [
+        "Getting Started", "Model", "Source", "Rig", "Live", "Bake"]
+    empty_scene()
+    addon.register()
+    try:
+        settings = bpy.context.scene.lowcost_mocap
+        subpanels = {"show_training": settings.model, "show_strapping": settings.source,
+                     "show_bone_map": settings.rig}
+        recorder = PanelRecorder()
+        for panel in panels.CLASSES:
+            panel.draw(SimpleNamespace(layout=recorder), bpy.context)
+        for name, data in subpanels.items():  # layout panels, closed until opened
+            assert name in recorder.drawn and not getattr(data, name), name
+        assert "lowcost_mocap.train_model" not in recorder.drawn  # inside Training
+        assert "lowcost_mocap.bone_map_save" not in recorder.drawn  # inside Bone Map
+    finally:
+        addon.unregister()
 
 
 def test_buttons_are_greyed_out_saying_what_is_missing():
@@ -112,6 +122,8 @@ def test_panels_draw_existing_properties_and_operators():
         settings.rig.armature = cmu_rig()
         bpy.ops.lowcost_mocap.load_model()
         runtime.state.training = TrainingJob(small_model_files()[2], "knn", {}, "unused.npz")
+        settings.model.show_training = settings.source.show_strapping = True
+        settings.rig.show_bone_map = True  # every subpanel open
         recorder = PanelRecorder()
         for kind in ('WII', 'FILE', 'SIMULATED'):
             settings.source.kind = kind

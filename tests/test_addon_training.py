@@ -88,7 +88,7 @@ def test_untouched_fields_keep_the_model_defaults_and_the_panel_shows_own_fields
                                label=lambda **k: None, operator=lambda *a, **k: None,
                                progress=lambda **k: None)
     recorder.box = recorder.column = recorder.row = recorder.split = lambda *a, **k: recorder
-    panels.VIEW3D_PT_mocap_training.draw(SimpleNamespace(layout=recorder), bpy.context)
+    panels.draw_training(recorder, bpy.context, model)
     parameter_fields = [name for data, name in drawn if data == fields]
     assert parameter_fields == [name for option in METHODS[method].options()
                                 for name in (none_toggle(option), option.name) if name]
@@ -110,7 +110,7 @@ def test_an_optional_count_shows_what_none_means_and_its_toggle_decides(register
                                progress=lambda **k: None)
     recorder.box = recorder.column = recorder.row = recorder.split = lambda *a, **k: recorder
     model.method = 'lle'
-    panels.VIEW3D_PT_mocap_training.draw(SimpleNamespace(layout=recorder), bpy.context)
+    panels.draw_training(recorder, bpy.context, model)
     assert ("n_clusters_none", {"toggle": True}) in drawn and recorder.enabled is False
 
     def params(method):
@@ -190,8 +190,8 @@ def test_train_default_model_trains_the_default_method_on_the_embedded_takes(
     runtime.state.training_estimate_s = 1234.0  # as Train Default Model's dialog measured it
     model_operators.start_job(bpy.context, job)
     recorder = PanelRecorder()
-    for panel in (panels.VIEW3D_PT_mocap_model, panels.VIEW3D_PT_mocap_training):
-        panel.draw(SimpleNamespace(layout=recorder), bpy.context)
+    registered.model.show_training = True  # the Training subpanel opened
+    panels.VIEW3D_PT_mocap_model.draw(SimpleNamespace(layout=recorder), bpy.context)
     assert "lowcost_mocap.train_default_model" in recorder.drawn
     assert "lowcost_mocap.train_cancel" in recorder.drawn and "progress" in recorder.drawn
     assert any(label.endswith(" of about 21 min") for label in recorder.labels)  # progress bar
