@@ -49,24 +49,16 @@ def skeleton_arrays(skeleton, prefix=""):
     return {prefix + name: value for name, value in arrays.items()}
 
 
-#: The time stamp of every member written (the zip format's earliest): the same arrays give the
-#: same bytes whenever they are written (a rebuilt model file is byte for byte the old one).
-MEMBER_TIME = (1980, 1, 1, 0, 0, 0)
-
-
 def write_npz(path, arrays, compressed=False):
     """Write ``arrays`` (``{name: array}``) to ``path`` as an npz that ``np.load`` reads (one
-    .npy member per array, time-stamped :data:`MEMBER_TIME`, deflated if ``compressed``;
-    pickles refused), through
+    .npy member per array, deflated if ``compressed``; pickles refused), through
     ``fileio.replacing``: a failed write (a full disk) leaves an existing file as it was and
     nothing half-closed behind."""
     method = zipfile.ZIP_DEFLATED if compressed else zipfile.ZIP_STORED
     with replacing(path) as partial, \
             zipfile.ZipFile(partial, "w", compression=method, allowZip64=True) as archive:
         for name, value in arrays.items():
-            entry = zipfile.ZipInfo(f"{name}.npy", date_time=MEMBER_TIME)
-            entry.compress_type = method
-            with archive.open(entry, "w", force_zip64=True) as member:
+            with archive.open(f"{name}.npy", "w", force_zip64=True) as member:
                 np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
 
 

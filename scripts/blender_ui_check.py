@@ -1,60 +1,72 @@
 """Drive the installed extension in a real Blender window, as a user would, and check it.
 
-Trains ``lle``, ``pca`` and the default method from the Model panel's operators (each in a child
-process; the wall times are printed) and cancels a training; runs Live on
-a Simulated and a Sensor File source through undo, redo, deleting the armature, recording, the
-end of the replay and a file load, checking after each that the add-on is still usable;
-calibrates a Simulated source strapped 90 degrees off (the countdown, the report rows, Live
-afterwards using the mounts) and shows the Recommended Strapping; scans for Wii Remotes (none
-here) and copies the setup steps; takes screenshots of the Mocap sidebar at its default width,
-page by page. After ``make demo`` (its database and sensor file are the
-inputs), from the repository (``BLENDER_USER_RESOURCES`` set to a scratch folder keeps your own
-preferences apart; in a chroot give the paths as it sees them)::
+The first run: the extension disabled and enabled again, then the Mocap tab, Try the Demo, Start
+Live, Record and Stop Recording, timed from the enabling to the keyed take (clicks counted);
+Ctrl+Z after the recording (the take stays) and redo; the subpanels opened (the strapping
+picture); a Bake of 10,000 frames with Blender's redraws counted while it runs (keys on whole
+frames, the frame range and the active action set) and one stopped by Esc; a calibration of a
+Simulated source strapped 90 degrees off and one with the forearm remotes swapped; Live on a
+sensor file through a rename, undo, redo, deleting the armature, a take recorded to the end of
+the replay and a file load; a Scan without remotes and its setup steps copied; training from the
+Model panel (a short ``lle``, then Train Default Model: its expected time, its progress per
+epoch, Blender's autosave meanwhile, Cancel). Screenshots of the sidebar at its default width
+and of the whole window go to ``--out``. The inputs are made from the extension's own embedded
+takes: nothing else is needed. From the repository (``BLENDER_USER_RESOURCES`` set to a scratch
+folder keeps your own preferences apart; in a chroot give the paths as it sees them)::
 
     .venv/bin/python scripts/build_extension.py --platform linux-x64
-    blender --command extension install-file -r user_default -e \
+    blender --command extension install-file -r user_default -e \\
         out/extension/lowcost_mocap-0.1.0-linux_x64.zip
-    xvfb-run -a -s "-screen 0 1280x720x24" blender --python scripts/blender_ui_check.py -- \
-        --out out/ui-check
+    xvfb-run -a -s "-screen 0 1280x720x24" blender --enable-event-simulate \\
+        --python scripts/blender_ui_check.py -- --out out/ui-check
 
-It needs a window with an event loop (Xvfb: ``xvfb-run``) and imagemagick's ``import`` (screenshots
-of the X display: Blender's own screenshot is black under software GL). Prints one line per
-check, writes ``report.json`` and the screenshots to ``--out``, and exits with status 1 if a
-check failed.
+It needs a window with an event loop (Xvfb: ``xvfb-run``), Blender's ``--enable-event-simulate``
+(the Esc and Return key presses) and imagemagick's ``import`` (screenshots of the X display:
+Blender's own screenshot is black under software GL). Prints one line per check, writes
+``report.json`` (checks and figures) and the screenshots to ``--out``, and exits with status 1
+if a check failed.
 """
 
 import argparse
+import glob
 import importlib
 import json
 import os
-import resource
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
 import traceback
 from pathlib import Path
 
+import addon_utils
 import bpy
 
 ADDON = "bl_ext.user_default.lowcost_mocap"
-#: A long embedded take (its simulation takes about a second: Live must not wait for it).
-SIMULATED_TAKE = "mocap_core/data/cmu/02_03.bvh.xz"
 #: At most this many pages of the sidebar per screenshot series (the series stops at the
 #: bottom); each page overlaps the one before by a scroll up of this many steps.
-SIDEBAR_PAGES = 10
+SIDEBAR_PAGES = 8
 PAGE_OVERLAP = 40
+#: Frames of the bake whose responsiveness is checked.
+BAKE_FRAMES = 10_000
+#: How long the recorded take of the first run lasts, s.
+FIRST_TAKE_S = 3.0
+#: How long to wait for Train Default Model's networks to start their epochs, s (Debian's
+#: Blender with the reference BLAS reads the 89 takes in minutes).
+EPOCH_WAIT_S = 900
+#: Blender's shortest autosave interval, min, and how long past it to wait for the file, s.
+AUTOSAVE_MINUTES = 1
+AUTOSAVE_WAIT_S = 150
 
 
 def parse_args():
     argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
     parser = argparse.ArgumentParser(prog="blender_ui_check.py")
-    repo = Path(__file__).resolve().parents[1]
-    parser.add_argument("--out", type=Path, default=repo / "out" / "ui-check",
+    parser.add_argument("--out", type=Path, default=Path.cwd() / "out" / "ui-check",
                         help="where the screenshots and report.json go")
-    parser.add_argument("--repo", type=Path, default=repo, help="the repository (its out/ "
-                        "holds the demo's inputs)")
-    parser.add_argument("--reuse-models", action="store_true",
-                        help="load the models a previous run trained instead of training")
+    parser.add_argument("--skip-training", action="store_true",
+                        help="leave out the training checks (the longest part)")
     return parser.parse_args(argv)
 
 
@@ -75,9 +87,9 @@ class Checks:
     def write(self):
         failed = [r for r in self.results if not r["passed"]]
         report = {"results": self.results, "figures": self.figures,
-                  "blender": bpy.app.version_string}
-        module("mocap_core.fileio").write_text(self.out / "report.json",
-                                               json.dumps(report, indent=2))
+                  "blender": bpy.app.version_string,
+                  "python": sys.version.split()[0]}
+        module("mocap_core").write_text(self.out / "report.json", json.dumps(report, indent=2))
         print(f"UI CHECK: {len(self.results) - len(failed)} passed, {len(failed)} failed",
               flush=True)
         return not failed
@@ -97,8 +109,9 @@ def view3d():
     return window, area, region
 
 
-def override(region_type='WINDOW'):
-    """A context override on the 3D Viewport (its main region, or the sidebar)."""
+def override(region_type='UI'):
+    """A context override on the 3D Viewport: its sidebar (where the buttons are), or its
+    main region."""
     window, area, sidebar = view3d()
     region = sidebar if region_type == 'UI' else next(r for r in area.regions
                                                       if r.type == region_type)
@@ -106,41 +119,61 @@ def override(region_type='WINDOW'):
                                      screen=window.screen)
 
 
-def mocap(name, *args, **kwargs):
-    """Run the add-on operator ``mocap.<name>`` in the 3D Viewport."""
+def click(name, **properties):
+    """Press the add-on's button ``lowcost_mocap.<name>`` in the sidebar, as a click does
+    (``INVOKE_DEFAULT``: the operator's invoke, its undo step)."""
     with override():
-        return getattr(bpy.ops.lowcost_mocap, name)(*args, **kwargs)
+        return getattr(bpy.ops.lowcost_mocap, name)('INVOKE_DEFAULT', **properties)
+
+
+def run(name, **properties):
+    """Run the operator ``lowcost_mocap.<name>`` without its invoke (no dialog)."""
+    with override():
+        return getattr(bpy.ops.lowcost_mocap, name)('EXEC_DEFAULT', **properties)
+
+
+def press(key):
+    """Send a key press and release to the window (``--enable-event-simulate``)."""
+    window = view3d()[0]
+    x, y = window.width // 2, window.height // 2
+    window.event_simulate(type=key, value='PRESS', x=x, y=y)
+    window.event_simulate(type=key, value='RELEASE', x=x, y=y)
 
 
 def settings():
     return bpy.context.scene.lowcost_mocap
 
 
-def screenshot(checks, name):
-    """The sidebar (and the whole screen) as PNGs in ``--out``."""
+def screenshot(checks, name, whole=True):
+    """The sidebar (and the whole window) as PNGs in ``--out``."""
     window, _, region = view3d()
     top = window.height - (region.y + region.height)
     shot = checks.out / f"{name}.png"
     subprocess.run(["import", "-window", "root", "-crop",
                     f"{region.width}x{region.height}+{region.x}+{top}", "+repage", str(shot)],
                    check=False)
-    subprocess.run(["import", "-window", "root", str(checks.out / f"{name}-screen.png")],
-                   check=False)
+    if whole:
+        subprocess.run(["import", "-window", "root", str(checks.out / f"{name}-screen.png")],
+                       check=False)
     checks.figures.setdefault("sidebar_width_px", region.width)
     return shot
 
 
+def scroll_sidebar_to_top():
+    with override():
+        for _ in range(10):
+            bpy.ops.view2d.scroll_up(page=True)
+
+
 def sidebar_pages(checks, name):
     """Screenshots of the whole sidebar, scrolled a page at a time from the top."""
-    with override('UI'):
-        for _ in range(8):
-            bpy.ops.view2d.scroll_up(page=True)
+    scroll_sidebar_to_top()
     yield 0.6
     for page in range(1, SIDEBAR_PAGES + 1):
-        screenshot(checks, f"{name}-{page:02d}")
+        screenshot(checks, f"{name}-{page:02d}", whole=page == 1)
         region = view3d()[2]
         top = region.view2d.region_to_view(0, region.height)
-        with override('UI'):
+        with override():
             bpy.ops.view2d.scroll_down(page=True)
             bpy.ops.view2d.scroll_up(deltay=PAGE_OVERLAP)
         yield 0.6
@@ -157,8 +190,8 @@ def wait_for(condition, timeout, step=0.25):
 
 
 def show_sidebar():
-    """The 3D Viewport's sidebar open on the Mocap tab, at its default width (the default
-    layout: ``screen.screen_full_area`` from a timer crashes Blender 4.3)."""
+    """The 3D Viewport's sidebar open at its default width (the N key) on the Mocap tab (a
+    click on the tab)."""
     _, area, region = view3d()
     area.spaces.active.show_region_ui = True
     yield 0.5
@@ -167,98 +200,245 @@ def show_sidebar():
     yield 0.5
 
 
-#: How long a training may take before its check fails, s: Debian's Blender 4.3, whose numpy
-#: uses the reference BLAS, took 25 minutes (23.5 of CPU) to train the default (``guided``) on
-#: the 89 embedded takes (README, "Checked in a real Blender").
-TRAINING_TIMEOUT_S = 2700
-
-
-def children_cpu_s():
-    """CPU time (user + system, s) of this process's ended children so far (the training
-    child; the screenshots' ``import`` add a little)."""
-    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return usage.ru_utime + usage.ru_stime
-
-
-def train(checks, runtime, method, output):
-    """Train ``method`` from the Model panel's Train button (the file browser's result given);
-    the wall time from the click to the model loaded is printed."""
-    model = settings().model
-    started, cpu_before = time.monotonic(), children_cpu_s()
-    if method != "default":
-        model.method = method
-    if method == "default":
-        model.default_output = str(output)
-        result = mocap("train_default_model")
-    else:
-        result = mocap("train_model", 'EXEC_DEFAULT', filepath=str(output))
-    checks.check(f"train {method}: starts in the background", result == {'RUNNING_MODAL'}, result)
-    child = runtime.state.training.process
-    yield 1.0
-    if method == "default":
-        yield from sidebar_pages(checks, "model-training")
-    yield from wait_for(lambda: runtime.state.training is None, TRAINING_TIMEOUT_S)
-    seconds = checks.figures[f"train_{method}_s"] = round(time.monotonic() - started, 1)
-    cpu = checks.figures[f"train_{method}_child_cpu_s"] = round(children_cpu_s() - cpu_before, 1)
-    package = runtime.state.model(str(output)) if output.exists() else None
-    checks.check(f"train {method}: model written and loaded in a child process",
-                 package is not None and model.filepath == str(output)
-                 and not runtime.state.model_status.startswith("training failed")
-                 and child.returncode == 0,
-                 f"{runtime.state.model_status}; wall time {seconds} s; child process "
-                 f"{child.pid} exit status {child.returncode}, {cpu} s of CPU")
-
-
-def cancel_training(checks, runtime, output):
-    """Start Train Default Model, press Cancel Training: the child process ends, the model
-    file stays as it was."""
-    before = output.read_bytes()
-    settings().model.default_output = str(output)
-    mocap("train_default_model")
-    child = runtime.state.training.process
-    yield from wait_for(lambda: runtime.state.training.takes[0] >= 3, 60)
-    result = mocap("train_cancel")
-    yield 1.0
-    running = Path(f"/proc/{child.pid}").exists()
-    checks.check("Cancel Training stops the child process and keeps the model file",
-                 result == {'FINISHED'} and runtime.state.training is None
-                 and child.returncode is not None and not running
-                 and output.read_bytes() == before and not list(output.parent.glob("*.part")),
-                 f"{runtime.state.model_status}; child {child.pid} exit status "
-                 f"{child.returncode}, {'still running' if running else 'gone'}")
-
-
-def long_sensor_file(csv_path, output, repeats=30):
-    """A sensor CSV of ``csv_path`` played ``repeats`` times in a row (the embedded takes last
-    a few seconds; undo and redo need a replay that is still running)."""
-    sensorfile = module("mocap_core.sensorfile")
-    recording = sensorfile.read_sensor_csv(csv_path)
-    period = float(recording.times[1] - recording.times[0])
-    n = len(recording.times)
-    times = [k * period for k in range(n * repeats)]
-    frames = [recording.frames[k % n] for k in range(n * repeats)]
-    output.unlink(missing_ok=True)
-    sensorfile.write_sensor_csv(output, times, frames, recording.sensor_names)
-    return output
-
-
 def live_running(runtime):
     return runtime.state.live is not None
-
-
-def start_live(checks, runtime, label):
-    started = time.monotonic()
-    result = mocap("live")
-    took = time.monotonic() - started
-    checks.check(f"{label}: Start Live", result == {'RUNNING_MODAL'} and live_running(runtime),
-                 f"{result}, returned in {took * 1000:.0f} ms")
-    return took
 
 
 def frames_shown(runtime):
     session = runtime.state.live
     return -1 if session is None else session.stats.frames_shown
 
+
+def start_live(checks, runtime, label):
+    started = time.monotonic()
+    result = click("live")
+    took = time.monotonic() - started
+    checks.check(f"{label}: Start Live", result == {'RUNNING_MODAL'} and live_running(runtime),
+                 f"{result}, returned in {took * 1000:.0f} ms")
+    return took
+
+
+def sensor_file(path, frames_wanted, take="03_04", seed=5):
+    """A sensor CSV of ``frames_wanted`` frames: an embedded take's simulated sensors, played
+    again and again (written by the extension's own core)."""
+    core = module("mocap_core")
+    take_path = next(p for p in core.default_takes() if p.name.startswith(take + "."))
+    motion, _ = core.read_take(take_path)
+    layout = core.SensorLayout.default()
+    frames = core.simulate_readings(motion, layout, seed=seed, fps=60.0)
+    repeats = -(-frames_wanted // len(frames))
+    import numpy
+
+    frames = numpy.tile(frames, (repeats, 1))[:frames_wanted]
+    path.unlink(missing_ok=True)
+    core.write_sensor_csv(path, numpy.arange(len(frames)) / 60.0, frames, layout.names)
+    return path
+
+
+# --------------------------------------------------------------------------- first run
+
+def first_run(checks, runtime, args):
+    """From enabling the extension to a simulated live take on an armature: the Mocap tab,
+    Try the Demo, Start Live, Record, Stop Recording (5 clicks), timed."""
+    addon_utils.disable(ADDON, default_set=True)
+    yield 1.0
+    checks.check("disabled: no Mocap settings left", not hasattr(bpy.types.Scene,
+                                                                "lowcost_mocap"))
+    started = time.monotonic()
+    addon_utils.enable(ADDON, default_set=True)  # the tick in Preferences > Add-ons
+    runtime = module("addon.runtime")
+    yield from show_sidebar()  # the N key, and click 1: the Mocap tab
+    yield from wait_for(lambda: runtime.state.loaded_model(runtime.state.bundled_model)
+                        is not None, 60, step=0.1)
+    loaded = time.monotonic() - started
+    checks.figures["enable_to_model_loaded_s"] = round(loaded, 1)
+    checks.check("enabled: the pretrained model is loaded", runtime.state.bundled_model and
+                 runtime.state.model_status.startswith("pretrained "),
+                 f"{runtime.state.model_status}, {loaded:.1f} s after enabling")
+    checklist = module("addon.panels").checklist(bpy.context)
+    checks.check("enabled: Getting Started ticks the model and the source, not the rig",
+                 [done for done, _, _ in checklist][:3] == [True, True, False],
+                 "; ".join(f"{title}: {detail}" for _, title, detail in checklist))
+    yield from sidebar_pages(checks, "first-run-1-enabled")
+    checks.check("Try the Demo", click("try_demo") == {'FINISHED'})  # click 2
+    obj = settings().rig.armature
+    checks.check("the demo's armature is added beside the cube and chosen",
+                 obj is not None and obj.name == "MocapDemo" and obj.location.x > 1.0,
+                 None if obj is None else f"{obj.name} at {tuple(round(v, 2) for v in obj.location)}")
+    yield 0.5
+    screenshot(checks, "first-run-2-demo")
+    start_live(checks, runtime, "first run")  # click 3
+    yield from wait_for(lambda: frames_shown(runtime) > 5, 60, step=0.1)
+    first_pose = time.monotonic() - started
+    checks.figures["enable_to_first_live_pose_s"] = round(first_pose, 1)
+    yield 1.0
+    screenshot(checks, "first-run-3-live")
+    settings().live.take_dir = str(args.out / "takes")
+    checks.check("Record", click("record_start") == {'FINISHED'})  # click 4
+    yield FIRST_TAKE_S
+    result = click("record_stop")  # click 5
+    take = bpy.data.actions.get("Take")
+    seconds = time.monotonic() - started
+    checks.figures["enable_to_first_take_s"] = round(seconds, 1)
+    checks.figures["first_take_clicks"] = 5
+    checks.check("from enabling to a simulated live take: 5 clicks, at most 60 s",
+                 result == {'FINISHED'} and take is not None and seconds <= 60.0,
+                 f"{seconds:.1f} s (model loaded at {loaded:.1f} s, first pose at "
+                 f"{first_pose:.1f} s, a {FIRST_TAKE_S:.0f} s take)")
+    keys = module("addon.keying").read_rotation_keys(take, "Hips")[0] if take else []
+    checks.check("the take is keyed on whole scene frames",
+                 len(keys) > 0 and all(float(k).is_integer() for k in keys),
+                 f"{len(keys)} keys, frames {keys[0]:.0f}-{keys[-1]:.0f}" if len(keys) else "")
+    yield from sidebar_pages(checks, "first-run-4-recorded")
+
+
+def undo_after_record(checks, runtime):
+    """Ctrl+Z after the recording: what came after it is undone, the take stays; undone once
+    more the take goes, and redo brings it back. Live goes on throughout."""
+    cube = bpy.data.objects["Cube"]
+    before = cube.location.x
+    cube.location.x += 2.0
+    with override('WINDOW'):
+        bpy.ops.ed.undo_push(message="Move the cube")
+    session = runtime.state.live
+    with override('WINDOW'):
+        bpy.ops.ed.undo()
+    yield 1.0
+    cube = bpy.data.objects["Cube"]
+    checks.check("Ctrl+Z after Record undoes what came after and keeps the take",
+                 "Take" in bpy.data.actions and abs(cube.location.x - before) < 1e-6,
+                 f"cube x {cube.location.x:.1f}, actions {sorted(bpy.data.actions.keys())}")
+    with override('WINDOW'):
+        bpy.ops.ed.undo()
+    yield 1.0
+    gone = "Take" not in bpy.data.actions
+    with override('WINDOW'):
+        bpy.ops.ed.redo()
+    yield 1.0
+    checks.check("Ctrl+Z once more undoes the take itself; redo brings it back",
+                 gone and "Take" in bpy.data.actions,
+                 f"undone: {'gone' if gone else 'still there'}")
+    checks.check("Live goes on through the undo steps",
+                 runtime.state.live is session and frames_shown(runtime) > 0,
+                 f"{frames_shown(runtime)} frames shown")
+    checks.check("Stop Live", click("live_stop") == {'FINISHED'} and not live_running(runtime))
+    yield 0.5
+
+
+def subpanels(checks):
+    """The subpanels opened: the strapping picture beside its text, the bone map, training."""
+    settings().source.show_strapping = True
+    yield 0.5
+    previews = module("addon.runtime").state.previews
+    checks.check("the strapping picture is loaded", "strapping" in previews and
+                 previews["strapping"].icon_id != 0,
+                 f"icon {previews['strapping'].icon_id if 'strapping' in previews else None}")
+    yield from sidebar_pages(checks, "strapping-guide")
+    settings().source.show_strapping = False
+    settings().rig.show_bone_map = True
+    yield from sidebar_pages(checks, "bone-map")
+    settings().rig.show_bone_map = False
+
+
+# ------------------------------------------------------------------------------- bake
+
+class Redraws:
+    """Counts the draws of the 3D Viewport's sidebar and main region while installed."""
+
+    def __init__(self):
+        self.times = {'UI': [], 'WINDOW': []}
+        self._handles = []
+
+    def install(self):
+        for region in self.times:
+            self._handles.append(bpy.types.SpaceView3D.draw_handler_add(
+                self._drawn, (region,), region, 'POST_PIXEL'))
+
+    def _drawn(self, region):
+        self.times[region].append(time.monotonic())
+
+    def remove(self):
+        for handle, region in zip(self._handles, self.times):
+            bpy.types.SpaceView3D.draw_handler_remove(handle, region)
+        self._handles = []
+
+    def summary(self, region, start, stop):
+        """``(draws per second, longest gap ms)`` of ``region`` between ``start`` and ``stop``."""
+        times = [start] + [t for t in self.times[region] if start <= t <= stop] + [stop]
+        gaps = [b - a for a, b in zip(times[:-1], times[1:])]
+        return (len(times) - 2) / max(stop - start, 1e-9), 1000.0 * max(gaps)
+
+
+def tag_viewport():
+    """A timer asking the 3D Viewport to redraw (as orbiting the view would), every 0.2 s."""
+    view3d()[1].tag_redraw()
+    return 0.2
+
+
+def bake_checks(checks, runtime, args):
+    """A 10,000-frame Bake: Blender keeps redrawing, the keys land on whole frames, the scene's
+    range and the armature's action are set; a second Bake stopped by Esc keys nothing."""
+    bake = settings().bake
+    bake.input = 'FILE'
+    bake.sensor_file = str(sensor_file(args.out / "bake-10000.csv", BAKE_FRAMES))
+    bake.action_name = "Baked10k"
+    scene = bpy.context.scene
+    redraws = Redraws()
+    redraws.install()
+    bpy.app.timers.register(tag_viewport)
+    started = time.monotonic()
+    result = click("bake")
+    returned = time.monotonic() - started
+    checks.check("Bake starts at once and runs in the background",
+                 result == {'RUNNING_MODAL'} and runtime.state.bake is not None,
+                 f"{result}, returned in {returned * 1000:.0f} ms")
+    yield 2.0
+    screenshot(checks, "bake-running")
+    yield from wait_for(lambda: runtime.state.bake is None, 600, step=0.1)
+    stopped = time.monotonic()
+    bpy.app.timers.unregister(tag_viewport)
+    redraws.remove()
+    seconds = stopped - started
+    sidebar_rate, sidebar_gap = redraws.summary('UI', started, stopped)
+    view_rate, view_gap = redraws.summary('WINDOW', started, stopped)
+    checks.figures.update(bake_10000_s=round(seconds, 1),
+                          bake_sidebar_redraws_per_s=round(sidebar_rate, 1),
+                          bake_sidebar_longest_gap_ms=round(sidebar_gap),
+                          bake_viewport_redraws_per_s=round(view_rate, 1),
+                          bake_viewport_longest_gap_ms=round(view_gap))
+    checks.check("a 10,000-frame Bake keeps Blender redrawing",
+                 sidebar_rate >= 2.0 and sidebar_gap < 2000.0,
+                 f"{seconds:.1f} s; sidebar {sidebar_rate:.1f} draws/s (longest gap "
+                 f"{sidebar_gap:.0f} ms), viewport {view_rate:.1f} draws/s (longest gap "
+                 f"{view_gap:.0f} ms)")
+    action = bpy.data.actions.get("Baked10k")
+    obj = settings().rig.armature
+    keys = module("addon.keying").read_rotation_keys(action, "Hips")[0] if action else []
+    fps = scene.render.fps / scene.render.fps_base
+    expected = int((BAKE_FRAMES - 1) / 60.0 * fps + 1e-3) + 1
+    checks.check("the bake's keys land on whole scene frames, one per frame",
+                 len(keys) == expected and all(float(k).is_integer() for k in keys),
+                 f"{len(keys)} keys (expected {expected} at {fps:g} fps)")
+    checks.check("the scene's frame range is the take's and its action is the armature's",
+                 action is not None and (scene.frame_start, scene.frame_end) ==
+                 (int(keys[0]), int(keys[-1])) and obj.animation_data.action == action,
+                 f"frames {scene.frame_start}-{scene.frame_end}, active action "
+                 f"{getattr(obj.animation_data.action, 'name', None)}")
+    yield from sidebar_pages(checks, "bake-done")
+    bake.action_name = "Cancelled"
+    checks.check("a second Bake starts", click("bake") == {'RUNNING_MODAL'})
+    yield 1.5
+    press('ESC')
+    yield from wait_for(lambda: runtime.state.bake is None, 10, step=0.1)
+    checks.check("Esc cancels the bake cleanly: nothing keyed, nothing running",
+                 runtime.state.bake is None and "Cancelled" not in bpy.data.actions
+                 and "cancelled" in runtime.state.bake_status,
+                 runtime.state.bake_status)
+    scene.frame_start, scene.frame_end = 1, 250
+    yield 0.5
+
+
+# ------------------------------------------------------------------------ calibration
 
 def calibration_run(runtime):
     return runtime.state.calibration
@@ -272,34 +452,29 @@ def calibration_step(runtime, kind, number):
 
 
 def calibration_steps(checks, runtime, args):
-    """Calibrate a Simulated source whose sensors are all turned 90 deg about the limbs, with
-    screenshots of the Source panel during the countdown and after; Live afterwards uses the
-    mounts; the Recommended Strapping opened."""
+    """Calibrate a Simulated source whose sensors are all turned 90 deg about the limbs (the
+    countdown's screenshots, the report), Live afterwards using the mounts; then one with the
+    forearm remotes swapped."""
     source = settings().source
-    source.kind = 'SIMULATED'
-    source.bvh_file = str(args.repo / SIMULATED_TAKE)
-    source.strapping = 'TURNED_90'
+    source.kind, source.strapping = 'SIMULATED', 'TURNED_90'
     started = time.monotonic()
-    result = mocap("calibrate")
-    checks.check("calibrate: starts a countdown, the interface stays responsive",
-                 result == {'RUNNING_MODAL'} and not calibration_run(runtime).finished,
+    result = click("calibrate")
+    checks.check("calibrate: starts a countdown, polled by a timer",
+                 result == {'FINISHED'} and not calibration_run(runtime).finished,
                  f"{result}, returned in {(time.monotonic() - started) * 1000:.0f} ms")
-    yield from wait_for(lambda: calibration_step(runtime, "ready", 1), 30)
-    yield from sidebar_pages(checks, "calibration-ready")
-    for kind, number, name in (("hold", 2, "calibration-hold"), ("move", 4, "calibration-move")):
-        yield from wait_for(lambda: calibration_step(runtime, kind, number), 30, step=0.05)
+    for kind, number, name in (("ready", 1, "calibration-ready"), ("hold", 2, "calibration-hold"),
+                               ("move", 4, "calibration-move")):
+        yield from wait_for(lambda: calibration_step(runtime, kind, number), 60, step=0.05)
         checks.check(f"calibrate: the countdown reaches {kind} {number}",
-                     calibration_step(runtime, kind, number),
-                     calibration_run(runtime).state)
-        yield from sidebar_pages(checks, name)
-    yield from wait_for(lambda: calibration_run(runtime).finished, 30)
+                     calibration_step(runtime, kind, number), calibration_run(runtime).state)
+        screenshot(checks, name, whole=False)
+    yield from wait_for(lambda: calibration_run(runtime).finished, 60)
     run = calibration_run(runtime)
     checks.figures["calibration_s"] = round(time.monotonic() - started, 1)
     done = run.state == "done"
     checks.check("calibrate: every sensor found turned 90 deg about its limb",
                  done and all(abs(abs(fit.turn_deg) - 90.0) < 3.0 for fit in run.result.fits),
-                 "; ".join(f"{fit.name} {fit.turn_deg:+.1f} deg, residual "
-                           f"{fit.residual_deg:.1f}" for fit in run.result.fits)
+                 "; ".join(f"{fit.name} {fit.turn_deg:+.1f} deg" for fit in run.result.fits)
                  if done else run.error)
     rows = settings().source.sensors
     checks.check("calibrate: the sensor rows keep the mounts",
@@ -312,41 +487,37 @@ def calibration_steps(checks, runtime, args):
     checks.check("Live after calibrating uses the mounts",
                  mounting is not None and mounting.origin == "the calibration"
                  and len(mounting.mounts or ()) == len(rows),
-                 None if mounting is None else f"{mounting.origin}: {mounting.mounts}")
-    yield from wait_for(lambda: frames_shown(runtime) > 10, 30)
-    yield from sidebar_pages(checks, "calibration-live")
+                 None if mounting is None else mounting.origin)
+    yield from wait_for(lambda: frames_shown(runtime) > 10, 60)
     if live_running(runtime):
-        mocap("live_stop")
+        click("live_stop")
     yield 0.5
     yield from swapped_calibration(checks, runtime, args)
-    settings().source.show_strapping = True
-    yield from sidebar_pages(checks, "strapping")
-    settings().source.show_strapping = False
     settings().source.strapping = 'MODEL'
 
 
 def swapped_layout(runtime, path):
     """A layout file of the model's sensors with the two forearm remotes on each other's arm."""
-    sensors = module("mocap_core.sensing.layout")
-    layout = runtime.state.model(settings().model.filepath).layout
+    core = module("mocap_core")
+    layout = runtime.state.loaded_model(runtime.state.bundled_model).layout
     specs = {spec.name: spec for spec in layout.sensors}
     left, right = specs["left_forearm"], specs["right_forearm"]
-    specs["left_forearm"] = sensors.SensorSpec(left.name, right.bone, right.offset,
-                                               right.rotation, right.device)
-    specs["right_forearm"] = sensors.SensorSpec(right.name, left.bone, left.offset,
-                                                left.rotation, left.device)
+    spec = type(left)
+    specs["left_forearm"] = spec(left.name, right.bone, right.offset, right.rotation,
+                                 right.device)
+    specs["right_forearm"] = spec(right.name, left.bone, left.offset, left.rotation, left.device)
     path.unlink(missing_ok=True)
-    sensors.SensorLayout(specs[name] for name in layout.names).save(path)
+    core.SensorLayout(specs[name] for name in layout.names).save(path)
     return path
 
 
 def swapped_calibration(checks, runtime, args):
     """Calibrate a Simulated source strapped as a layout file with the forearm remotes
-    exchanged: the report names both as swapped (screenshots of its rows and warnings)."""
+    exchanged: the report names both as swapped."""
     source = settings().source
     source.strapping = 'LAYOUT'
     source.strapping_file = str(swapped_layout(runtime, args.out / "swapped-forearms.json"))
-    checks.check("calibrate (forearms swapped): starts", mocap("calibrate") == {'RUNNING_MODAL'})
+    checks.check("calibrate (forearms swapped): starts", click("calibrate") == {'FINISHED'})
     yield 1.0
     yield from wait_for(lambda: calibration_run(runtime).finished, 60)
     run = calibration_run(runtime)
@@ -357,80 +528,32 @@ def swapped_calibration(checks, runtime, args):
     yield from sidebar_pages(checks, "calibration-swapped")
 
 
-def steps(checks, args):
-    """The whole check, as a generator of waits (s) driven by a timer."""
-    runtime = module("addon.runtime")
-    bpy.ops.wm.read_homefile()  # the default scene, and the splash screen closed
-    yield 1.0
-    checks.check("extension enabled", ADDON in {a.module for a in bpy.context.preferences.addons})
-    import sklearn
-    checks.check("scikit-learn comes from the extension's wheels",
-                 "extensions" in sklearn.__file__, f"{sklearn.__version__} {sklearn.__file__}")
-    yield from show_sidebar()
-    out = args.out
-    model = settings().model
-    model.train_input = str(args.repo / "out" / "demo_database.npz")
-    for method in ("lle", "pca", "default"):
-        if args.reuse_models:
-            model.filepath = str(out / f"{method}.npz")
-            checks.check(f"reuse {method}", mocap("load_model") == {'FINISHED'},
-                         runtime.state.model_status)
-        else:
-            yield from train(checks, runtime, method, out / f"{method}.npz")
-    yield from cancel_training(checks, runtime, out / "default.npz")
+# ----------------------------------------------------------------------- live, file load
 
-    # The model's own skeleton, selected and active (an undo step after it, as a click makes)
-    with override():
-        result = bpy.ops.lowcost_mocap.create_armature('INVOKE_DEFAULT')
-        bpy.ops.ed.undo_push(message="Add Model Armature")
-    obj = bpy.context.view_layer.objects.active
-    checks.check("Add Model Armature selects and activates it",
-                 result == {'FINISHED'} and obj is not None and obj.type == 'ARMATURE'
-                 and obj.select_get() and settings().rig.armature == obj,
-                 getattr(obj, "name", None))
-    yield from sidebar_pages(checks, "rig")
-
-    # Live from a simulated take (embedded takes are short: it ends by itself)
+def live_checks(checks, runtime, args):
+    """Live from a long sensor file: a rename, undo and redo, deleting the armature; a take
+    recorded to the end of a replay; a file load during Live."""
     source = settings().source
-    source.kind = 'SIMULATED'
-    source.bvh_file = str(args.repo / SIMULATED_TAKE)
-    took = start_live(checks, runtime, "simulated")
-    checks.figures["simulated_start_ms"] = round(took * 1000)
-    checks.check("simulated: Start Live does not wait for the simulation", took < 0.5,
-                 f"{took * 1000:.0f} ms")
-    yield 0.3
-    yield from sidebar_pages(checks, "live-preparing")
-    yield from wait_for(lambda: not live_running(runtime), 30)
-    ended = runtime.state.ended
-    checks.check("simulated: frames shown, then an ended state",
-                 ended is not None and ended.ended and ended.stats.frames_shown > 0,
-                 None if ended is None else f"{ended.message}, {ended.stats.frames_shown} shown")
-
-    yield from calibration_steps(checks, runtime, args)
-
-    # Live from a long sensor file: undo, redo, delete the armature
     source.kind = 'FILE'
-    source.sensor_file = str(long_sensor_file(args.repo / "out" / "demo_sensors.csv",
-                                              out / "long.csv"))
+    source.sensor_file = str(sensor_file(args.out / "replay-long.csv", 3600))
     start_live(checks, runtime, "long replay")
     yield from wait_for(lambda: frames_shown(runtime) > 10, 30)
-    checks.check("long replay: frames shown", frames_shown(runtime) > 10, frames_shown(runtime))
     yield from sidebar_pages(checks, "live-running")
-    cube = bpy.data.objects.get("Cube")
     session = runtime.state.live
     before = frames_shown(runtime)
     settings().rig.armature.name = "Renamed Rig"
     yield 1.0
     checks.check("renaming the armature during Live: Live keeps driving it",
                  runtime.state.live is session and frames_shown(runtime) > before
-                 and session.rig.name == "Renamed Rig", f"frames {before} -> {frames_shown(runtime)}")
+                 and session.rig.name == "Renamed Rig",
+                 f"frames {before} -> {frames_shown(runtime)}")
     for action in ("undo", "redo"):
         if action == "undo":
-            cube.location.x += 1.0
-            with override():
+            bpy.data.objects["Cube"].location.x += 1.0
+            with override('WINDOW'):
                 bpy.ops.ed.undo_push(message="move the cube")
         before = frames_shown(runtime)
-        with override():
+        with override('WINDOW'):
             result = getattr(bpy.ops.ed, action)()
         yield 1.5
         checks.check(f"{action} during Live: Live keeps driving the armature",
@@ -444,77 +567,164 @@ def steps(checks, args):
     yield 1.0
     ended = runtime.state.ended
     checks.check("deleting the armature stops Live with a message",
-                 not live_running(runtime) and ended is not None and "was deleted" in ended.message,
-                 None if ended is None else ended.message)
-    yield from sidebar_pages(checks, "live-deleted")
-
-    # Live from the demo's sensor file: record, rename the take, the replay ends
-    with override():
-        bpy.ops.lowcost_mocap.create_armature('INVOKE_DEFAULT')
-    source = settings().source  # undo replaced the scene's data: never keep it across one
-    source.kind = 'FILE'
-    source.sensor_file = str(args.repo / "out" / "demo_sensors.csv")
+                 not live_running(runtime) and ended is not None
+                 and "was deleted" in ended.message, None if ended is None else ended.message)
+    checks.check("Add Model Armature", click("create_armature") == {'FINISHED'})
+    source = settings().source
+    source.sensor_file = str(sensor_file(args.out / "replay-short.csv", 300, take="02_01"))
     live = settings().live
-    live.take_dir = str(out / "takes")
     live.take_name = "Walk"
     start_live(checks, runtime, "usable after the deletion")
     yield 0.5
-    checks.check("Record", mocap("record_start") == {'FINISHED'})
-    yield 0.5
+    checks.check("Record to the end of the replay", click("record_start") == {'FINISHED'})
     live.take_name = "Renamed"
-    yield from sidebar_pages(checks, "live-recording")
-    recorder_ticks = runtime.state.live.stats.tick_max_ms if live_running(runtime) else None
-    checks.figures["tick_max_ms_while_recording"] = recorder_ticks
-    yield from wait_for(lambda: not live_running(runtime), 30)
+    yield from wait_for(lambda: not live_running(runtime), 60)
     ended = runtime.state.ended
-    takes = sorted(p.name for p in (out / "takes").glob("*.csv"))
     checks.check("the end of the replay is an ended state with the take keyed",
                  ended is not None and ended.ended and "recorded action 'Walk'" in ended.message
-                 and "Walk" in bpy.data.actions and "Renamed" not in bpy.data.actions
-                 and any(name.startswith("Walk-") for name in takes),
-                 f"{None if ended is None else ended.message}; CSVs {takes}")
+                 and "Walk" in bpy.data.actions and "Renamed" not in bpy.data.actions,
+                 None if ended is None else ended.message)
     yield from sidebar_pages(checks, "live-ended")
-
-    # A file load during Live
+    blend = args.out / "check.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
     start_live(checks, runtime, "usable after the end")
     yield 1.0
-    bpy.ops.wm.open_mainfile(filepath=str(args.repo / "out" / "demo.blend"))
+    bpy.ops.wm.open_mainfile(filepath=str(blend))
     yield 1.0
     ended = runtime.state.ended
-    checks.check("opening a file during Live ends it",
+    checks.check("opening a file during Live ends it, the new file's panel says so",
                  not live_running(runtime) and ended is not None
                  and ended.message.startswith("another file was opened"),
                  None if ended is None else ended.message)
-    checks.check("the demo .blend opens with both armatures",
-                 {"Captured", "Synthesized"} <= set(bpy.data.objects.keys()),
-                 sorted(bpy.data.objects.keys()))
     yield from show_sidebar()
-    new = settings()
-    new.model.filepath = str(out / "default.npz")
-    mocap("load_model")
-    new.rig.armature = bpy.data.objects["Synthesized"]
-    mocap("bone_map_auto")
-    new.source.kind = 'FILE'
-    new.source.sensor_file = str(args.repo / "out" / "demo_sensors.csv")
+    checks.check("after the file load: the model is there again",
+                 runtime.state.model_status.startswith("pretrained "),
+                 runtime.state.model_status)
     start_live(checks, runtime, "usable after the file load")
     yield 1.0
     checks.check("after the file load: frames shown", frames_shown(runtime) > 0,
                  frames_shown(runtime))
-    checks.check("Stop Live", mocap("live_stop") == {'FINISHED'} and not live_running(runtime))
+    checks.check("Stop Live", click("live_stop") == {'FINISHED'} and not live_running(runtime))
     yield 0.5
 
-    # Wii Remotes: none here; the setup steps are a short status and a copy button
-    new.source.kind = 'WII'
-    result = mocap("devices_scan")
+
+def wii_checks(checks, runtime):
+    """Wii Remotes: none here; the setup steps are a short status and a copy button."""
+    settings().source.kind = 'WII'
+    result = click("devices_scan")
     yield from wait_for(lambda: not runtime.state.scanning, 10)
     message = runtime.state.scan_message
-    checks.check("Scan without remotes explains why", result in ({'FINISHED'}, {'RUNNING_MODAL'})
-                 and bool(message), message.splitlines()[0] if message else "")
-    mocap("copy_text", text=message)
+    checks.check("Scan without remotes explains why", result == {'FINISHED'} and bool(message),
+                 message.splitlines()[0] if message else "")
+    run("copy_text", text=message)
     checks.check("Copy Setup Steps fills the clipboard",
                  bpy.context.window_manager.clipboard == message,
                  f"{len(bpy.context.window_manager.clipboard)} characters")
     yield from sidebar_pages(checks, "source-wii")
+    settings().source.kind = 'SIMULATED'
+
+
+# ------------------------------------------------------------------------------ training
+
+def autosave_files():
+    """``{path: modification time}`` of the autosave files where Blender writes them (its
+    temporary folder: the preferences' or the system's)."""
+    folders = {tempfile.gettempdir(), os.path.dirname(bpy.app.tempdir.rstrip(os.sep)),
+               bpy.context.preferences.filepaths.temporary_directory}
+    paths = [path for folder in folders if folder
+             for path in glob.glob(os.path.join(folder, "*autosave*.blend"))]
+    return {path: os.path.getmtime(path) for path in paths}
+
+
+def training_checks(checks, runtime, args):
+    """A short lle from the Model panel; Train Default Model: its expected time (the dialog),
+    its progress per epoch, Blender's autosave while it trains, Cancel."""
+    model = settings().model
+    takes = args.out / "training-takes"
+    shutil.rmtree(takes, ignore_errors=True)
+    takes.mkdir(parents=True)
+    core = module("mocap_core")
+    for path in sorted(core.default_takes(), key=lambda p: p.stat().st_size)[:4]:
+        shutil.copy(path, takes / path.name)
+    model.train_input, model.method, model.show_training = str(takes), 'lle', True
+    started = time.monotonic()
+    result = run("train_model", filepath=str(args.out / "lle.npz"))
+    job = runtime.state.training
+    checks.check("train lle: starts in the background", result == {'FINISHED'} and job)
+    yield from wait_for(lambda: runtime.state.training is None, 600)
+    checks.figures["train_lle_4_takes_s"] = round(time.monotonic() - started, 1)
+    checks.check("train lle: the model is written and loaded",
+                 model.filepath == str(args.out / "lle.npz") and job.process.returncode == 0
+                 and runtime.state.model_status.startswith("lle model"),
+                 runtime.state.model_status)
+    model.filepath = ""  # back to the pretrained model
+    prefs = bpy.context.preferences.filepaths
+    prefs.use_auto_save_temporary_files, prefs.auto_save_time = True, AUTOSAVE_MINUTES
+    bpy.data.objects["Cube"].location.z += 0.1  # something to save
+    before = autosave_files()
+    model.default_output = str(args.out / "retrained.npz")
+    result = click("train_default_model")  # its dialog: how long it takes here
+    yield 2.0
+    estimate = runtime.state.training_estimate_s
+    checks.figures["train_default_expected_s"] = None if estimate is None else round(estimate)
+    screenshot(checks, "train-default-dialog")
+    press('RET')  # OK
+    yield from wait_for(lambda: runtime.state.training is not None, 5)
+    if runtime.state.training is None:  # the key missed the dialog: close it, start it so
+        press('ESC')
+        yield 0.5
+        run("train_default_model")
+        checks.figures["train_default_dialog_confirmed_by"] = "EXEC_DEFAULT after Esc"
+    job = runtime.state.training
+    checks.check("Train Default Model says how long it takes before it starts",
+                 result == {'RUNNING_MODAL'} and estimate is not None and job is not None,
+                 f"{result}, about {estimate:.0f} s here" if estimate else result)
+    started = time.monotonic()
+    yield from wait_for(lambda: job.finished or "epoch" in runtime.state.model_status,
+                        EPOCH_WAIT_S, step=1.0)
+    checks.figures["train_default_to_first_epoch_s"] = round(time.monotonic() - started)
+    checks.check("the training's progress names its epochs and its elapsed time",
+                 "epoch" in runtime.state.model_status and job.elapsed_s > 0,
+                 runtime.state.model_status)
+    yield from sidebar_pages(checks, "train-default-progress")
+    yield from wait_for(lambda: set(autosave_files()) - set(before) or any(
+        autosave_files().get(path, 0) > stamp for path, stamp in before.items()),
+        max(0.0, AUTOSAVE_WAIT_S - (time.monotonic() - started)), step=1.0)
+    after = autosave_files()
+    saved = [path for path, stamp in after.items() if before.get(path, 0) < stamp]
+    checks.check("Blender autosaves while a training runs", bool(saved) and job.stage != "done",
+                 saved[0] if saved else f"no autosave file in {sorted(after)}")
+    checks.check("Cancel Training", run("train_cancel") == {'FINISHED'})
+    yield 1.0
+    checks.check("the cancelled child is gone and the add-on says so",
+                 runtime.state.training is None and job.process.returncode == 130
+                 and runtime.state.model_status == "training cancelled",
+                 f"exit status {job.process.returncode}, {runtime.state.model_status}")
+
+
+def steps(checks, args):
+    """The whole check, as a generator of waits (s) driven by a timer."""
+    runtime = module("addon.runtime")
+    bpy.ops.wm.read_homefile()  # the default scene (the cube), and the splash screen closed
+    yield 1.0
+    checks.check("extension enabled", ADDON in {a.module for a in bpy.context.preferences.addons})
+    import numpy
+    import sklearn
+
+    checks.check("scikit-learn comes from the extension's wheels",
+                 "extensions" in sklearn.__file__,
+                 f"scikit-learn {sklearn.__version__} from {sklearn.__file__}; Blender's numpy "
+                 f"{numpy.__version__}")
+    yield from first_run(checks, runtime, args)
+    runtime = module("addon.runtime")  # enabled again: the modules were reloaded
+    yield from undo_after_record(checks, runtime)
+    yield from subpanels(checks)
+    yield from bake_checks(checks, runtime, args)
+    yield from calibration_steps(checks, runtime, args)
+    yield from live_checks(checks, runtime, args)
+    yield from wii_checks(checks, runtime)
+    if not args.skip_training:
+        yield from training_checks(checks, runtime, args)
 
 
 def main():

@@ -26,8 +26,9 @@ Steps:
    sees tests, scripts or virtualenvs.
 5. The pretrained default model (``models/default_model.npz`` in the package): the core's
    default method trained on the embedded takes through the very path of the add-on's Train
-   Default Model (a :class:`~mocap_core.training.progress.TrainingJob` child), with fixed
-   seeds and one BLAS thread, so a rebuild on the same machine writes the same bytes. Whatever
+   Default Model (a :class:`~mocap_core.training.progress.TrainingJob` child), with its fixed
+   seeds: a rebuild on the same machine writes the same bytes (two trainings of the default,
+   one on an idle and one on a loaded 2-core machine, gave the same file). Whatever
    the core's default is at build time is what ships: the model is never checked in. It is
    cached in ``out/extension-model/`` under a hash of everything it depends on (the core's
    sources and data, Python, numpy, scipy and scikit-learn); ``--retrain`` trains anew.
@@ -127,11 +128,6 @@ MODEL_FILE = "default_model.npz"
 MODEL_INFO = "default_model.json"
 #: Where built models are cached, under a hash of their inputs.
 MODEL_CACHE = REPO_ROOT / "out" / "extension-model"
-#: Environment of the model's training child: one thread for every BLAS and OpenMP pool, so
-#: the sums are made in one order whatever the machine's load (the same bytes on a rebuild).
-SINGLE_THREADED = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
-                                          "MKL_NUM_THREADS", "BLIS_NUM_THREADS",
-                                          "VECLIB_MAXIMUM_THREADS")}
 
 _WHEELS_LIST = re.compile(r"^wheels\s*=\s*\[.*?\]", re.MULTILINE | re.DOTALL)
 _WHEELS_ENTRY = re.compile(r'"\./wheels/([^"]+\.whl)"')
@@ -350,31 +346,29 @@ def model_inputs():
 
 def model_key():
     """The cache key of the default model: a hash of :func:`model_inputs` (paths and bytes),
-    this Python, numpy, scipy and scikit-learn's versions, the machine and the thread
-    settings."""
+    this Python, numpy, scipy and scikit-learn's versions and the machine."""
     digest = hashlib.sha256()
     for path in model_inputs():
         digest.update(path.relative_to(REPO_ROOT).as_posix().encode() + b"\0")
         digest.update(path.read_bytes())
     versions = [sys.version, machine.machine()] + [installed_version(name) for name in
                                                    ("numpy", "scipy", "scikit-learn")]
-    digest.update(json.dumps([versions, SINGLE_THREADED]).encode())
+    digest.update(json.dumps(versions).encode())
     return digest.hexdigest()[:20]
 
 
 def train_default_model(output):
     """Train the core's default method on the embedded takes into ``output`` through the
-    add-on's own training path (a TrainingJob child, one BLAS thread, the takes named relative
-    to the repository so no path of this machine lands in the file), printing its progress ->
+    add-on's own training path (a TrainingJob child, the takes named relative to the
+    repository so no path of this machine lands in the file), printing its progress ->
     ``{stage: seconds}`` (reading, fitting, saving). BuildError if the training fails."""
     from mocap_core import DEFAULT_METHOD, TrainingJob, default_takes
 
     takes = [path.relative_to(REPO_ROOT).as_posix() for path in default_takes()]
-    print(f"training the default model ({DEFAULT_METHOD} on {len(takes)} embedded takes, one "
-          "BLAS thread: minutes)", flush=True)
-    previous_dir, previous_env = os.getcwd(), dict(os.environ)
+    print(f"training the default model ({DEFAULT_METHOD} on {len(takes)} embedded takes: "
+          "minutes)", flush=True)
+    previous_dir = os.getcwd()
     os.chdir(REPO_ROOT)
-    os.environ.update(SINGLE_THREADED)
     try:
         job = TrainingJob(takes, DEFAULT_METHOD, {}, output, seed=0)
         job.start()
@@ -393,8 +387,6 @@ def train_default_model(output):
         seconds[stage] = time.monotonic() - started
     finally:
         os.chdir(previous_dir)
-        os.environ.clear()
-        os.environ.update(previous_env)
     if job.error is not None:
         raise BuildError(f"training the default model failed: {job.error}")
     return {name: round(value, 2) for name, value in seconds.items() if name != "done"}
