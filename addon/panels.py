@@ -256,7 +256,9 @@ class VIEW3D_PT_mocap_source(MocapPanel, bpy.types.Panel):
             layout.prop(source, "take")
             if source.take == 'FILE':
                 draw_path(layout, source, "bvh_file")
-            layout.prop(source, "seed")
+            row = layout.row()
+            row.prop(source, "seed")
+            row.prop(source, "loop")
             layout.prop(source, "strapping")
             if source.strapping == 'LAYOUT':
                 draw_path(layout, source, "strapping_file")

@@ -128,8 +128,9 @@ STRAPPING_ITEMS = [
 ]
 
 
-#: The take a new scene's Simulated source plays: a long walk (39 s) of the embedded takes.
-DEMO_TAKE = "03_04"
+#: The take a new scene's Simulated source plays: a dance of the embedded takes (15 s: it is
+#: simulated in a few seconds once Live starts).
+DEMO_TAKE = "05_18"
 #: The Simulated source's takes: a BVH file of the user's, or one of the embedded CMU takes
 #: (static, as METHOD_ITEMS).
 TAKE_ITEMS = [('FILE', "BVH File", "A BVH take of your own (the field below)")] + [
@@ -155,6 +156,9 @@ class MocapSourceSettings(bpy.types.PropertyGroup):
     bvh_file: StringProperty(name="BVH Take", subtype='FILE_PATH',
                              description="BVH take whose sensors are simulated (Take: BVH File)")
     seed: IntProperty(name="Seed", default=0, min=0, description="Seed of the simulation")
+    loop: BoolProperty(name="Loop", default=True,
+                       description="Play the simulated take again from its start after its end "
+                                   "(off: Live ends with the take)")
     strapping: EnumProperty(name="Strapping", default='MODEL', items=STRAPPING_ITEMS,
                             description="How the simulated sensors are strapped on (Calibrate "
                                         "turns any strapping into the trained one)")

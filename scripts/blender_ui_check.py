@@ -121,9 +121,10 @@ def override(region_type='UI'):
 
 def click(name, **properties):
     """Press the add-on's button ``lowcost_mocap.<name>`` in the sidebar, as a click does
-    (``INVOKE_DEFAULT``: the operator's invoke, its undo step)."""
+    (``INVOKE_DEFAULT``: the operator's invoke; ``True``: its undo step, which an operator
+    called from Python leaves out by default)."""
     with override():
-        return getattr(bpy.ops.lowcost_mocap, name)('INVOKE_DEFAULT', **properties)
+        return getattr(bpy.ops.lowcost_mocap, name)('INVOKE_DEFAULT', True, **properties)
 
 
 def run(name, **properties):

@@ -100,7 +100,7 @@ def test_after_undo_the_rig_is_set_up_again_from_the_scene(setup):
 def test_a_simulated_source_is_simulated_in_the_background(setup):
     _, _, bvh_path = small_model_files()
     settings = SimpleNamespace(kind='SIMULATED', take='FILE', bvh_file=str(bvh_path), seed=4,
-                               strapping='MODEL')
+                               strapping='MODEL', loop=False)
     source = common.open_source(settings, setup.package)
     assert isinstance(source, BackgroundSource)
     source.start()

@@ -259,3 +259,19 @@ def test_a_cancelled_or_failing_take_synthesis_says_so(live):
     empty = TakeSynthesis(live.package, lambda: ([], np.zeros((0, 24)))).start()
     empty.join(30)
     assert empty.error == "the take has no frames"
+
+
+def test_a_looping_replay_plays_again_one_frame_period_after_its_end(model_files):
+    clock = Clock()
+    package = load_model(model_files.model)
+    source = ReplaySource(str(model_files.csv), layout=package.layout, realtime=True,
+                          clock=clock, loop=True).start()
+    n, period = source.n_frames, source._period
+    assert period == pytest.approx((n - 1) / 60.0 + 1 / 60.0, abs=1e-5)
+    clock.now += period + 2.5 / 60.0  # into the second pass: its third frame
+    newest = source.latest_frame()
+    assert newest.index == n + 2 and not source.finished
+    assert newest.time == pytest.approx(period + 2 / 60.0, abs=1e-5)
+    first = source.frames_after(-1)
+    assert np.array_equal(newest.values, first[2].values) and len(first) == n + 3
+    assert [f.time for f in first] == sorted(f.time for f in first)  # times keep increasing

@@ -162,14 +162,13 @@ def strapping_layout(source_settings, package):
     return SensorLayout(specs[name] for name in names)
 
 
-def simulated_source(source_settings, package, clock=None):
-    """A Simulated source of the Source panel's take, simulated on a thread once started
-    (about a second for a long take), so the interface never waits for it."""
+def simulated_source(source_settings, package):
+    """A Simulated source of the Source panel's take (looping if it says so), simulated on a
+    thread once started (seconds for a long take), so the interface never waits for it."""
     path, seed = simulated_take(source_settings), source_settings.seed
-    layout = strapping_layout(source_settings, package)
-    options = {} if clock is None else {"clock": clock}
+    layout, loop = strapping_layout(source_settings, package), source_settings.loop
     return BackgroundSource(lambda: SimulatedSource(str(path), layout=layout, seed=seed,
-                                                    fps=package.fps, **options),
+                                                    fps=package.fps, loop=loop),
                             layout, package.fps)
 
 

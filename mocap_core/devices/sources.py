@@ -261,12 +261,16 @@ def _rate(arrivals):
 
 class _ArraySource(SensorSource):
     """Frames known in advance (``times (n,)`` s, ``frames (n, 3S)`` g), played in real time from
-    ``start`` (by ``clock``), or all available at once when ``realtime`` is False."""
+    ``start`` (by ``clock``), or all available at once when ``realtime`` is False. With
+    ``loop`` (real time only) the frames play again from the first after the last, one frame
+    period later, for ever (never ``finished``): frame ``k`` of the ``m``-th pass has index
+    ``m n + k`` and time ``m P + t_k`` (``P`` the take's length plus a frame period)."""
 
-    def __init__(self, times, frames, layout, fps, realtime, clock):
+    def __init__(self, times, frames, layout, fps, realtime, clock, loop=False):
         self.layout = layout
         self.fps = float(fps)
         self.realtime = realtime
+        self.loop = bool(loop) and realtime
         self.clock = clock
         self._times = np.asarray(times, dtype=np.float64)
         self._frames = np.asarray(frames, dtype=np.float32)
@@ -277,6 +281,11 @@ class _ArraySource(SensorSource):
     def n_frames(self):
         return len(self._times)
 
+    @property
+    def _period(self):
+        """One pass of a looping take, s."""
+        return float(self._times[-1] - self._times[0]) + 1.0 / self.fps
+
     def start(self):
         self._started_at = self.clock()
         return self
@@ -285,16 +294,22 @@ class _ArraySource(SensorSource):
         self._started_at = None
 
     def _available(self):
-        """How many frames have been played so far."""
+        """How many frames have been played so far (over every pass of a loop)."""
         if self._started_at is None or self.n_frames == 0:
             return 0
         if not self.realtime:
             return self.n_frames
         elapsed = self.clock() - self._started_at
-        return int(np.searchsorted(self._times - self._times[0], elapsed + 1e-9, side="right"))
+        passes = 0
+        if self.loop:
+            passes, elapsed = divmod(elapsed, self._period)
+        played = int(np.searchsorted(self._times - self._times[0], elapsed + 1e-9, side="right"))
+        return int(passes) * self.n_frames + played
 
     def _frame(self, index):
-        return Frame(index, float(self._times[index]), self._frames[index].copy(), self._stale.copy())
+        passes, k = divmod(index, self.n_frames)
+        time = float(self._times[k]) + passes * self._period if passes else float(self._times[k])
+        return Frame(index, time, self._frames[k].copy(), self._stale.copy())
 
     def latest_frame(self):
         available = self._available()
@@ -305,7 +320,8 @@ class _ArraySource(SensorSource):
 
     @property
     def finished(self):
-        return self._started_at is not None and self._available() == self.n_frames
+        return (self._started_at is not None and not self.loop
+                and self._available() == self.n_frames)
 
     def status(self):
         playing = self._started_at is not None
@@ -333,26 +349,27 @@ class ReplaySource(_ArraySource):
     the default layout; a missing sensor is a :class:`SensorFileError`). ``realtime=True`` plays
     the frames at their recorded times from :meth:`start`; ``realtime=False`` makes every frame
     available at once (``frames_after(-1)`` returns them all, ``latest_frame`` the last one,
-    ``finished`` is True), for processing as fast as possible."""
+    ``finished`` is True), for processing as fast as possible; ``loop``: see
+    :class:`_ArraySource`."""
 
-    def __init__(self, path, layout=None, realtime=True, clock=time.perf_counter):
+    def __init__(self, path, layout=None, realtime=True, clock=time.perf_counter, loop=False):
         from ..sensorfile import read_sensor_csv
 
         layout = _default_layout() if layout is None else layout
         recording = read_sensor_csv(path, layout=layout)
         self.path = path
         super().__init__(recording.times, recording.frames, layout,
-                         _frame_rate(recording.times, path), realtime, clock)
+                         _frame_rate(recording.times, path), realtime, clock, loop)
 
 
 class SimulatedSource(_ArraySource):
     """The simulated sensors of a BVH take (``sensing.ideal.simulate_readings``, the simulation the
     database uses, with its synthetic T-pose frame 0 dropped by ``database.read_take``), or of
     a ``motion`` given instead of a file (e.g. the calibration routine), at ``fps``.
-    ``realtime`` as for :class:`ReplaySource`. Frame times start at 0 s."""
+    ``realtime`` and ``loop`` as for :class:`ReplaySource`. Frame times start at 0 s."""
 
     def __init__(self, bvh_path=None, layout=None, seed=0, realtime=True, fps=60.0,
-                 clock=time.perf_counter, motion=None):
+                 clock=time.perf_counter, motion=None, loop=False):
         from ..build import read_take
         from ..sensing.ideal import simulate_readings
 
@@ -365,4 +382,5 @@ class SimulatedSource(_ArraySource):
         frames = simulate_readings(motion, layout, seed=seed, fps=fps)
         self.path = bvh_path
         self.motion = motion
-        super().__init__(np.arange(len(frames)) / fps, frames, layout, fps, realtime, clock)
+        super().__init__(np.arange(len(frames)) / fps, frames, layout, fps, realtime, clock,
+                         loop)
