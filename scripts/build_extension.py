@@ -31,7 +31,8 @@ Steps:
    one on an idle and one on a loaded 2-core machine, gave the same file). Whatever
    the core's default is at build time is what ships: the model is never checked in. It is
    cached in ``out/extension-model/`` under a hash of everything it depends on (the core's
-   sources and data, Python, numpy, scipy and scikit-learn); ``--retrain`` trains anew.
+   modules its training loads, its data, Python, numpy, scipy and scikit-learn); ``--retrain``
+   trains anew.
    Beside it ``default_model.json`` records its size, hash and the training's stage times
    with a speed probe of the build machine (the add-on scales them to the user's machine to
    say how long Train Default Model will take).
@@ -337,22 +338,56 @@ def stage_package(staging, manifest_text, wheels_dir, wheel_files, model=None, i
 
 # ------------------------------------------------------------------ the pretrained model
 
+#: Run in a child: the default method's training path on two short takes with the smallest
+#: networks, then the files of every ``mocap_core`` module it loaded (lazy imports included).
+TRAINING_MODULES = textwrap.dedent('''
+    import json, sys, tempfile
+    from pathlib import Path
+    from mocap_core import DEFAULT_METHOD, cmu_index
+    from mocap_core.training.job import TrainingSpec, train
+    takes = [str(i.path) for i in sorted(cmu_index(), key=lambda i: i.frames)[:2]]
+    with tempfile.TemporaryDirectory() as folder:
+        spec = TrainingSpec(inputs=takes, method=DEFAULT_METHOD, output=str(Path(folder) / "m.npz"),
+                            params=json.loads(sys.argv[1]))
+        train(spec, lambda message: None)
+    print(json.dumps(sorted({m.__file__ for n, m in list(sys.modules.items())
+                             if n.split(".")[0] == "mocap_core" and getattr(m, "__file__", None)})))
+''')
+#: The smallest networks of the default method for :data:`TRAINING_MODULES` (any method's
+#: parameters it does not have are left out).
+TINY_TRAINING = {"members": 1, "hidden": 4, "epochs": 1, "batch": 32, "augment": 1}
+
+
 def model_inputs():
-    """The files the default model depends on: the core's sources and its embedded data."""
-    core = REPO_ROOT / "mocap_core"
-    return sorted(path for path in core.rglob("*") if path.is_file()
-                  and "__pycache__" not in path.parts and path.suffix != ".pyc")
+    """The files the default model depends on: the core's modules its training loads (found by
+    running it small, :data:`TRAINING_MODULES`) and the embedded data."""
+    from mocap_core import DEFAULT_METHOD, METHODS
+
+    own = set(METHODS[DEFAULT_METHOD].model.params)
+    params = {name: value for name, value in TINY_TRAINING.items() if name in own}
+    result = subprocess.run([sys.executable, "-c", TRAINING_MODULES, json.dumps(params)],
+                            capture_output=True, text=True, cwd=REPO_ROOT,
+                            env={**os.environ, "PYTHONPATH": str(REPO_ROOT)})
+    if result.returncode != 0:
+        raise BuildError(f"the training's modules could not be listed:\n{result.stderr[-2000:]}")
+    modules = [Path(path) for path in json.loads(result.stdout.strip().splitlines()[-1])]
+    data = REPO_ROOT / "mocap_core" / "data"
+    return sorted(set(modules) | {path for path in data.rglob("*") if path.is_file()
+                                  and "__pycache__" not in path.parts})
 
 
 def model_key():
     """The cache key of the default model: a hash of :func:`model_inputs` (paths and bytes),
-    this Python, numpy, scipy and scikit-learn's versions and the machine."""
+    the default method, this Python, numpy, scipy and scikit-learn's versions and the
+    machine."""
+    from mocap_core import DEFAULT_METHOD
+
     digest = hashlib.sha256()
     for path in model_inputs():
         digest.update(path.relative_to(REPO_ROOT).as_posix().encode() + b"\0")
         digest.update(path.read_bytes())
-    versions = [sys.version, machine.machine()] + [installed_version(name) for name in
-                                                   ("numpy", "scipy", "scikit-learn")]
+    versions = [DEFAULT_METHOD, sys.version, machine.machine()] + [
+        installed_version(name) for name in ("numpy", "scipy", "scikit-learn")]
     digest.update(json.dumps(versions).encode())
     return digest.hexdigest()[:20]
 
