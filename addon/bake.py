@@ -1,9 +1,9 @@
 """Baking: a whole take synthesized straight into an action on a rig, keyed on whole scene
 frames.
 
-:class:`BakeRun` is what the Bake operator polls: the take's synthesis runs on a thread (the
-core's :class:`~mocap_core.host_synthesis.TakeSynthesis`), so Blender keeps drawing and Esc
-can stop it; when it is done the poses are retargeted in one vectorized pass, resampled to
+:class:`BakeRun` is what the Bake operator polls: the take's synthesis runs in a child
+process (the core's :class:`~mocap_core.host_synthesis.TakeSynthesis`), so Blender keeps
+drawing and Esc can stop it; when it is done the poses are retargeted in one vectorized pass, resampled to
 whole scene frames (:func:`~mocap_core.retarget.resample_keys`) and keyed through
 :mod:`.keying`'s fast path. :func:`bake_sensor_file` and :func:`bake_motion` do the same at
 once, for the headless batch script and the benchmark. A sensor file's readings are turned into
@@ -87,26 +87,28 @@ def bake_motion(obj, motion, action_name, start_frame, scene_fps, active=False):
 
 
 class BakeRun:
-    """One bake under way: the take ``take()`` gives (``(times (n,) s, frames (n, C) g)``,
-    made on the thread: a simulation, a file read), synthesized on a thread, to be keyed onto
-    the armature of ``rig`` (a :class:`~.rig.RigHandle`) with ``bone_map`` as
-    ``action_name``. ``label`` names the take in messages.
+    """One bake under way: a take synthesized in a child process (the core's
+    :class:`~mocap_core.host_synthesis.TakeSynthesis` of the ``model`` file and the ``take``
+    options: ``sensor_file`` or ``bvh``, ``seed``, ``layout``, ``mounts``), to be keyed onto the
+    armature of ``rig`` (a :class:`~.rig.RigHandle`) with ``bone_map`` as ``action_name``;
+    ``package`` is the model already loaded here (for the retargeting), ``label`` names the take
+    in messages.
 
     :attr:`fraction` and :attr:`finished` are read while it runs; :meth:`cancel` stops it
     (nothing is keyed); :meth:`key` keys the finished take."""
 
-    def __init__(self, package, take, rig, bone_map, action_name, label):
+    def __init__(self, package, model, take, rig, bone_map, action_name, label):
         self.package = package
         self.rig = rig
         self.bone_map = bone_map
         self.action_name = action_name
         self.label = label
-        self.synthesis = TakeSynthesis(package, take)
+        self.synthesis = TakeSynthesis(model, **take)
 
     @property
     def n_frames(self):
         """The take's frames (0 until it is made)."""
-        return 0 if self.synthesis.times is None else len(self.synthesis.times)
+        return self.synthesis.n_frames
 
     @property
     def fraction(self):

@@ -1,21 +1,37 @@
 """The model's synthesis as a host program (the Blender add-on) runs it: a frame at a time for
-a live session, or a whole take on a thread, with its progress and a way to cancel, while the
-host keeps drawing. Either way a pose per sensor frame and the root's position (None while the
-model's root stays in place).
+a live session, or a whole take in a child process while the host keeps drawing, with its
+progress and a way to cancel. Either way a pose per sensor frame and the root's position (None
+while the model's root stays in place).
+
+A whole take runs in another Python interpreter (``python -m mocap_core.host_synthesis``),
+not on a thread of the host: a thread synthesizing in Python shares the host's interpreter
+lock, and Blender's drawing, which calls Python for every panel, then waited seconds for its
+turns (a 10,000-frame bake: 0.5 sidebar draws a second). The protocol is the training child's
+(:mod:`~mocap_core.training.job`): the :class:`TakeJob` as one JSON line on the child's stdin,
+kept open (closing it stops the child); the child writes ``{"fraction": f}`` lines as it goes
+and ``{"done": true}`` at the end, the take's times, poses and root positions in an ``.npz``;
+anything else it writes is text, the last line of it the error of a failure.
 """
 
+import _thread
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
 import threading
+from dataclasses import asdict, dataclass
+from pathlib import Path
 
 import numpy as np
 
-from .errors import MocapError
-
 #: Frames synthesized between two progress reports of a whole take.
 CHUNK_FRAMES = 250
-
-
-class Cancelled(Exception):
-    """A take's synthesis was cancelled (:meth:`TakeSynthesis.cancel`)."""
+#: The module the child runs, by its top-level name.
+CHILD_MODULE = "mocap_core.host_synthesis"
+#: How long a cancelled child may take to stop by itself before it is killed, s.
+CANCEL_GRACE_S = 5.0
 
 
 class PoseSynthesis:
@@ -34,8 +50,7 @@ class PoseSynthesis:
     def run(self, frames, progress=None):
         """``(poses (n, 4K), root positions (n, 3) m or None)`` of ``frames (n, C)`` g, as
         :meth:`step` would give them frame by frame; ``progress(fraction)`` (optional) is
-        called after every :data:`CHUNK_FRAMES` frames (the synthesizer's ``run_chunks``) and
-        may raise to stop."""
+        called after every :data:`CHUNK_FRAMES` frames (the synthesizer's ``run_chunks``)."""
         frames = np.asarray(frames, dtype=np.float32)
         poses = np.empty((len(frames), self.synthesizer.model.n_outputs_))
         for start, chunk in self.synthesizer.run_chunks(frames, CHUNK_FRAMES):
@@ -51,63 +66,203 @@ def synthesis_of(package):
     return lambda: PoseSynthesis(package)
 
 
-class TakeSynthesis:
-    """A whole take's synthesis on a thread, through a fresh :class:`PoseSynthesis` of
-    ``package``: ``take()`` gives the take's ``(times (n,) s, frames (n, C) g)`` and is called
-    on the thread too (a simulation, a file read).
+@dataclass
+class TakeJob:
+    """A whole take to synthesize: the ``model`` file; the take, a ``sensor_file`` (a sensor
+    CSV) or a ``bvh`` take simulated with ``seed`` through ``layout`` (a sensor layout's JSON;
+    None: the model's); ``mounts`` (a mounts file's JSON, applied to the readings; None: as
+    they are); the ``output`` ``.npz`` the child writes."""
 
-    Read without blocking: ``fraction`` done (0..1; 0 while the take is made), ``times`` (once
-    the take is made), ``finished``, and once finished ``poses``, ``root_positions`` (None: in
-    place), ``error`` (one line, or None) and ``cancelled``. :meth:`cancel` stops it at the next chunk and waits for
-    the thread.
+    model: str
+    output: str
+    sensor_file: str = None
+    bvh: str = None
+    seed: int = 0
+    layout: str = None
+    mounts: str = None
+
+    def to_line(self):
+        return json.dumps(asdict(self)) + "\n"
+
+    @classmethod
+    def from_line(cls, line):
+        return cls(**json.loads(line))
+
+
+def take_frames(job, package):
+    """``(times (n,) s, frames (n, C) g)`` of ``job``'s take in ``package``'s layout, the
+    mounts applied."""
+    from .mounts import Mounts, apply_mounts
+    from .sensorfile import read_sensor_csv
+
+    if job.sensor_file is not None:
+        recording = read_sensor_csv(job.sensor_file, layout=package.layout)
+        times, frames = recording.times, recording.frames
+    else:
+        from .build import read_take
+        from .sensing.ideal import simulate_readings
+        from .sensing.layout import SensorLayout
+
+        layout = package.layout if job.layout is None else \
+            SensorLayout.from_json(job.layout, "the take's layout")
+        motion, _ = read_take(job.bvh)
+        frames = simulate_readings(motion, layout, seed=job.seed, fps=package.fps)
+        times = np.arange(len(frames)) / package.fps
+    mounts = None if job.mounts is None else Mounts.from_json(job.mounts, "the take's mounts")
+    return np.asarray(times, dtype=np.float64), apply_mounts(frames, package.layout, mounts)
+
+
+def synthesize_take(job, tell):
+    """The child's work: ``job``'s take synthesized, ``tell(message)`` told its progress, the
+    result written to ``job.output`` (``times``, ``poses`` and, when the root moves,
+    ``root_positions``)."""
+    from .errors import MocapError
+    from .modelfile import load_model
+    from .npzfile import write_npz
+
+    package = load_model(job.model)
+    times, frames = take_frames(job, package)
+    if len(times) == 0:
+        raise MocapError("the take has no frames")
+    tell({"frames": len(times)})
+    poses, roots = PoseSynthesis(package).run(frames, lambda done: tell({"fraction": done}))
+    arrays = {"times": times, "poses": poses}
+    if roots is not None:
+        arrays["root_positions"] = roots
+    write_npz(job.output, arrays)
+    tell({"done": True})
+
+
+class TakeSynthesis:
+    """A whole take's synthesis (a :class:`TakeJob` without its ``output``: ``model`` and the
+    take) in a child process.
+
+    Read without blocking: ``fraction`` done (0..1; 0 while the take is made), ``n_frames``
+    (once the take is made), ``finished``, and once finished ``times``, ``poses``,
+    ``root_positions`` (None: in place), ``error`` (one line, or None) and ``cancelled``.
+    :meth:`cancel` stops the child and waits for it.
     """
 
-    def __init__(self, package, take):
-        self.package = package
+    def __init__(self, model, **take):
+        self._folder = tempfile.mkdtemp(prefix="mocap-take-")
+        self.job = TakeJob(model=str(model), output=os.path.join(self._folder, "take.npz"),
+                           **take)
         self.fraction = 0.0
+        self.n_frames = 0
         self.times = self.poses = self.root_positions = self.error = None
         self.cancelled = False
-        self._take = take
-        self._cancel = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="mocap-take", daemon=True)
+        self.process = None
+        self._done = False
+        self._last_text = ""
+        self._reader = threading.Thread(target=self._read, name="mocap-take-reader",
+                                        daemon=True)
 
     @property
     def finished(self):
-        return self._thread.ident is not None and not self._thread.is_alive()
+        """True once the child has ended and its result was read."""
+        return self.process is not None and not self._reader.is_alive()
 
     def start(self):
-        """Start the thread; returns self."""
-        self._thread.start()
+        """Start the child and the thread reading it; returns self."""
+        from .training.process import child_environment
+
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", CHILD_MODULE], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT, env=child_environment(), text=True, encoding="utf-8",
+            errors="replace", bufsize=1)
+        self.process.stdin.write(self.job.to_line())
+        self.process.stdin.flush()
+        self._reader.start()
         return self
 
     def cancel(self):
-        """Stop at the next chunk; returns when the thread has ended."""
-        self._cancel.set()
-        if self._thread.ident is not None:
-            self._thread.join()
+        """Stop the child (closing its stdin; killed after :data:`CANCEL_GRACE_S`) and wait."""
+        if self.process is None or self.finished:
+            return
+        self.cancelled = True
+        _close_quietly(self.process.stdin)
+        try:
+            self.process.wait(CANCEL_GRACE_S)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+        self._reader.join()
 
     def join(self, timeout=None):
-        """Wait for the thread (headless use and tests)."""
-        self._thread.join(timeout)
+        """Wait for the child (headless use and tests)."""
+        self._reader.join(timeout)
 
-    def _progress(self, fraction):
-        if self._cancel.is_set():
-            raise Cancelled()
-        self.fraction = fraction
+    def _read(self):
+        from .errors import ERROR_PREFIX
+        from .training.job import read_message
 
-    def _run(self):
-        try:
-            times, frames = self._take()
-            if len(times) == 0:
-                raise ValueError("the take has no frames")
-            self.times = np.asarray(times, dtype=np.float64)
-            self._progress(0.0)
-            self.poses, self.root_positions = PoseSynthesis(self.package).run(
-                frames, self._progress)
-            self.fraction = 1.0
-        except Cancelled:
-            self.cancelled = True
-        except (MocapError, OSError, ValueError) as error:  # bad input: says what and where
-            self.error = str(error)
-        except Exception as error:  # reported by the host; never raised in the thread
-            self.error = f"{type(error).__name__}: {error}"
+        for line in self.process.stdout:
+            message = read_message(line)
+            if message is None:
+                sys.stderr.write(line)
+                self._last_text = line.strip() or self._last_text
+            elif "frames" in message:
+                self.n_frames = int(message["frames"])
+            elif "fraction" in message:
+                self.fraction = float(message["fraction"])
+            elif message.get("done"):
+                self._done = True
+        status = self.process.wait()
+        _close_quietly(self.process.stdin)
+        if self.cancelled:
+            self.error = None
+        elif status != 0 or not self._done:
+            self.error = (self._last_text.removeprefix(ERROR_PREFIX)
+                          or f"the synthesis process ended with exit status {status}")
+        else:
+            self._load()
+        shutil.rmtree(self._folder, ignore_errors=True)
+
+    def _load(self):
+        with np.load(self.job.output) as arrays:
+            self.times = np.array(arrays["times"])
+            self.poses = np.array(arrays["poses"])
+            self.root_positions = np.array(arrays["root_positions"]) \
+                if "root_positions" in arrays.files else None
+        self.fraction = 1.0
+
+
+def _close_quietly(stream):
+    """Close ``stream``, ignoring a pipe the other side has closed already."""
+    try:
+        stream.close()
+    except OSError:
+        pass
+
+
+def _tell(stream):
+    """A ``tell(message)`` writing protocol lines on ``stream`` (the child's stdout)."""
+    from .training.job import message_line
+
+    def tell(message):
+        stream.write(message_line(message))
+        stream.flush()
+
+    return tell
+
+
+def _stop_when_stdin_closes():
+    """Interrupt the main thread (KeyboardInterrupt: exit status 130) when the parent closes
+    stdin (it cancelled, quit or died)."""
+    def wait():
+        sys.stdin.read()
+        _thread.interrupt_main()
+
+    threading.Thread(target=wait, daemon=True).start()
+
+
+def main():
+    """The child: read the job from stdin's first line, synthesize, exit as a command does."""
+    from .errors import guarded
+
+    job = TakeJob.from_line(sys.stdin.readline())
+    _stop_when_stdin_closes()
+    return guarded(synthesize_take, job, _tell(sys.stdout))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -12,9 +12,9 @@ and ``--backlog`` new frames per tick (an interface drawing at 60 / backlog Hz),
 in real time so the recording thread keeps up; beside it, what synthesizing that backlog on the
 main thread costs (what the tick did before recording moved to its own thread). Bake:
 ``bake.bake_frames`` of 10,000 sensor frames (the take's frames repeated), split into synthesis
-and retarget + keying on whole frames; and the Bake operator's way, the synthesis on its thread
-(``TakeSynthesis``) while the main thread wakes every 10 ms as Blender's event loop does: the
-longest the main thread waited for its turn (what a redraw would have waited).
+and retarget + keying on whole frames; and the Bake operator's way, the synthesis in a child
+process (``TakeSynthesis``) while the main thread wakes every 10 ms as Blender's event loop
+does: the longest the main thread waited for its turn (what a redraw would have waited).
 """
 
 import argparse
@@ -46,7 +46,8 @@ def parse_args(argv):
 
 
 def trained_package(args, folder):
-    """The model package to benchmark, and the sensor CSV of a take it was not trained on."""
+    """The model package to benchmark, its file, and the sensor CSV of a take it was not
+    trained on."""
     from lowcost_mocap.mocap_core import (build_database, cmu_index, fit_package, load_model,
                                           read_take, save_model, simulate_readings,
                                           write_sensor_csv)
@@ -67,7 +68,7 @@ def trained_package(args, folder):
                                 frames.shape[1]))
     csv_path = folder / "bench-take.csv"
     write_sensor_csv(csv_path, np.arange(len(replay)) / 60.0, replay, package.layout.names)
-    return package, csv_path, frames
+    return package, model_path, csv_path, frames
 
 
 class StepClock:
@@ -191,15 +192,16 @@ def bench_bake(package, frames, obj, bone_map, n_frames):
 LOOP_INTERVAL_S = 0.01
 
 
-def bench_threaded_bake(package, frames, n_frames):
-    """The Bake operator's synthesis on its thread while the main thread wakes every
+def bench_background_bake(model_path, frames, layout, n_frames, folder):
+    """The Bake operator's synthesis in its child process while the main thread wakes every
     :data:`LOOP_INTERVAL_S`: ``(seconds, longest wait of the main thread ms, wakes/s)``."""
-    from lowcost_mocap.mocap_core import TakeSynthesis
+    from lowcost_mocap.mocap_core import TakeSynthesis, write_sensor_csv
 
     repeated = np.resize(frames, (n_frames, frames.shape[1])).astype(np.float32)
-    times = np.arange(n_frames) / 60.0
+    csv_path = folder / "bench-bake.csv"
+    write_sensor_csv(csv_path, np.arange(n_frames) / 60.0, repeated, layout.names)
     started = time.perf_counter()
-    synthesis = TakeSynthesis(package, lambda: (times, repeated)).start()
+    synthesis = TakeSynthesis(model_path, sensor_file=str(csv_path)).start()
     last, longest, wakes = started, 0.0, 0
     while not synthesis.finished:
         time.sleep(LOOP_INTERVAL_S)
@@ -219,7 +221,7 @@ def main(argv=None):
     from lowcost_mocap.addon import rig
     from lowcost_mocap.mocap_core import BoneMap
 
-    package, csv_path, frames = trained_package(args, folder)
+    package, model_path, csv_path, frames = trained_package(args, folder)
     bpy.ops.wm.read_homefile(use_empty=True)
     obj = rig.build_armature(package.skeleton, "BenchRig", bpy.context.scene.collection)
     bone_map = BoneMap.identity(package.joint_names)
@@ -242,8 +244,9 @@ def main(argv=None):
     print(f"bake {args.bake_frames} frames onto {keyed} bones: {total:.2f} s "
           f"(synthesis {synthesis:.2f} s, retarget + whole-frame keys {keys:.2f} s; target "
           "<= 2 s)")
-    seconds, longest, rate = bench_threaded_bake(package, frames, args.bake_frames)
-    print(f"bake's synthesis on its thread: {seconds:.2f} s; the main thread woke "
+    seconds, longest, rate = bench_background_bake(model_path, frames, package.layout,
+                                                   args.bake_frames, folder)
+    print(f"bake's synthesis in its child process: {seconds:.2f} s; the main thread woke "
           f"{rate:.0f} times/s (asked {1 / LOOP_INTERVAL_S:.0f}), waited at most {longest:.0f} ms "
           "for its turn")
     shutil.rmtree(folder, ignore_errors=True)

@@ -1,5 +1,5 @@
-"""The Bake operator through the registered add-on: the take synthesized on a thread while the
-modal operator watches, keys on whole scene frames (resampled, or the scene set to the take's
+"""The Bake operator through the registered add-on: the take synthesized in a child process
+while the modal operator watches, keys on whole scene frames (resampled, or the scene set to the take's
 rate), the frame range and the active action set, Esc cancelling with nothing keyed; the Source
 panel's simulated take baked; the rig operators."""
 

@@ -1,18 +1,22 @@
 """The live path without Blender: a LiveSession driving a rig (a stand-in handle and writer)
 from a real ReplaySource, the take recorded on its own thread giving what a whole-take
-synthesis of its CSV gives, the background source, the live figures, and the host's take
-synthesis on a thread (progress, cancel, errors)."""
+synthesis of its CSV gives, the background source, the live figures, a looping replay, and the
+host's take synthesis in a child process (progress, cancel, errors)."""
 
+import os
 import threading
+import time
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from live_support import Clock, small_model_files
-from mocap_core import (BackgroundSource, BoneMap, LiveEnded, LiveSession, LiveStats, Mounting,
-                        PoseSynthesis, ReplaySource, Retargeter, RigRest, TakeSynthesis,
-                        armature_bones, load_model, read_sensor_csv, synthesis_of)
+from live_support import Clock, shortest_takes, small_model_files
+from mocap_core import (BackgroundSource, BoneMap, LiveEnded, LiveSession, LiveStats, Mount,
+                        Mounting, Mounts, PoseSynthesis, ReplaySource, Retargeter, RigRest,
+                        TakeSynthesis, apply_mounts, armature_bones, load_model,
+                        read_sensor_csv, read_take, simulate_readings, synthesis_of,
+                        write_sensor_csv)
 from mocap_core import quat
 
 
@@ -144,8 +148,6 @@ def test_the_take_is_recorded_on_its_own_thread_as_a_whole_take_synthesis_gives_
 
 def test_recording_with_mounts_writes_them_beside_the_raw_csv(live, tmp_path):
     s = live
-    from mocap_core import Mount, Mounts
-
     spec = s.package.layout.sensors[0]
     turned = quat.multiply(spec.rotation, quat.about_axis(np.array([1.0, 0, 0]), 0.5))
     s.session.mounting = Mounting(s.package.layout, Mounts([Mount(spec.name, spec.bone,
@@ -221,44 +223,53 @@ def test_a_background_source_has_no_frames_until_made_and_raises_its_error(live,
         failing.latest_frame()
 
 
-def test_a_take_synthesized_on_a_thread_is_the_step_loop_and_reports_its_progress(live):
-    frames = np.tile(live.recording.frames, (4, 1))
-    times = np.arange(len(frames)) / 60.0
-    synthesis = TakeSynthesis(live.package, lambda: (times, frames)).start()
-    synthesis.join(60)
+def test_a_take_synthesized_in_a_child_process_is_the_step_loop(live, model_files):
+    synthesis = TakeSynthesis(model_files.model, sensor_file=str(model_files.csv)).start()
+    synthesis.join(120)
     assert synthesis.finished and synthesis.error is None and synthesis.fraction == 1.0
+    assert synthesis.process.pid != os.getpid() and synthesis.process.returncode == 0
     reference = live.package.model.synthesizer()
-    expected = np.array([reference.step(frame) for frame in frames])
+    expected = np.array([reference.step(frame) for frame in live.recording.frames])
     assert np.allclose(synthesis.poses, expected, atol=1e-12)
-    assert np.array_equal(synthesis.times, times) and synthesis.root_positions is None
+    assert np.allclose(synthesis.times, live.recording.times) and synthesis.root_positions is None
+    assert synthesis.n_frames == len(live.recording.frames)
 
 
-def test_a_cancelled_or_failing_take_synthesis_says_so(live):
-    started = threading.Event()
-    hold = threading.Event()
+def test_a_simulated_take_is_made_in_the_child_with_its_layout_and_mounts(live, model_files):
+    package = live.package
+    spec = package.layout.sensors[0]
+    turned = quat.multiply(spec.rotation, quat.about_axis(np.array([1.0, 0, 0]), 0.5))
+    mounts = Mounts([Mount(spec.name, spec.bone, tuple(turned), 1.0)])
+    bvh = shortest_takes(3)[2]
+    synthesis = TakeSynthesis(model_files.model, bvh=str(bvh), seed=4,
+                              layout=package.layout.to_json(), mounts=mounts.to_json()).start()
+    synthesis.join(120)
+    assert synthesis.error is None
+    motion, _ = read_take(bvh)
+    frames = apply_mounts(simulate_readings(motion, package.layout, seed=4, fps=package.fps),
+                          package.layout, mounts)
+    expected, _ = PoseSynthesis(package).run(frames)
+    assert np.allclose(synthesis.poses, expected, atol=1e-12)
 
-    def slow_take():
-        started.set()
-        hold.wait(30)
-        return np.arange(400) / 60.0, np.tile(live.recording.frames[:1], (400, 1))
 
-    synthesis = TakeSynthesis(live.package, slow_take).start()
-    started.wait(30)
-    canceller = threading.Thread(target=synthesis.cancel)
-    canceller.start()
-    hold.set()
-    canceller.join(30)
+def test_a_cancelled_or_failing_take_synthesis_says_so(live, model_files, tmp_path):
+    long = tmp_path / "long.csv"
+    frames = np.tile(live.recording.frames, (400, 1))
+    write_sensor_csv(long, np.arange(len(frames)) / 60.0, frames, live.package.layout.names)
+    synthesis = TakeSynthesis(model_files.model, sensor_file=str(long)).start()
+    deadline = time.monotonic() + 60.0
+    while synthesis.fraction == 0.0:  # the child is synthesizing
+        assert not synthesis.finished and time.monotonic() < deadline, synthesis.error
+        time.sleep(0.01)
+    synthesis.cancel()
     assert synthesis.finished and synthesis.cancelled and synthesis.poses is None
-
-    def broken():
-        raise ValueError("take.csv: line 7: 3 fields, expected 25")
-
-    failed = TakeSynthesis(live.package, broken).start()
-    failed.join(30)
-    assert failed.error == "take.csv: line 7: 3 fields, expected 25" and not failed.cancelled
-    empty = TakeSynthesis(live.package, lambda: ([], np.zeros((0, 24)))).start()
-    empty.join(30)
-    assert empty.error == "the take has no frames"
+    assert synthesis.process.returncode == 130 and synthesis.error is None
+    broken = tmp_path / "broken.csv"
+    broken.write_text("time,left_forearm_x\n0.0\n")
+    failed = TakeSynthesis(model_files.model, sensor_file=str(broken)).start()
+    failed.join(60)
+    assert failed.error.startswith(str(broken)) and "\n" not in failed.error
+    assert failed.process.returncode == 2 and failed.poses is None
 
 
 def test_a_looping_replay_plays_again_one_frame_period_after_its_end(model_files):

@@ -3,8 +3,8 @@ drawing (modal, so Esc stops it).
 
 The take is the Source panel's (its simulated take, or its sensor file with the file's own
 mounts) or the Bake panel's own sensor file (its Mounts file, else the take's own beside it).
-The synthesis runs on a thread (:class:`~..bake.BakeRun`); the operator watches it from a
-timer, shows the progress in the Bake panel and the window's progress cursor, and stops it on
+The synthesis runs in a child process (:class:`~..bake.BakeRun`); the operator watches it from
+a timer, shows the progress in the Bake panel and the window's progress cursor, and stops it on
 Esc (nothing is keyed). At the end the keys land on whole scene frames (resampled to the
 scene's rate, or the scene set to the take's), the scene's frame range is set to the take and
 the action becomes the armature's active action, in one undo step.
@@ -14,10 +14,11 @@ import time
 
 import bpy
 
-from ...mocap_core import read_take, simulate_readings, take_mounts
+from ...mocap_core import take_mounts
 from .. import runtime
-from ..bake import BakeRun, read_take_frames
+from ..bake import BakeRun
 from ..rig import RigHandle
+from ..scene_setup import model_path
 from .common import (REPORTED_ERRORS, armature, bone_map, busy, existing_file, first_missing,
                      live_mounting, missing_model, missing_rig, model_package, poll_needs,
                      redraw_sidebar, reports_errors, scene_fps, settings, simulated_take,
@@ -35,33 +36,17 @@ def bake_mounts(bake_settings, sensor_file, layout):
     return take_mounts(sensor_file, layout, chosen)
 
 
-def simulated_take_frames(source_settings, package):
-    """A callable giving the Source panel's simulated take as ``(times, frames)`` at the
-    model's rate, strapped as the panel says and turned by its calibration, and a label."""
-    path = simulated_take(source_settings)
-    layout, seed = strapping_layout(source_settings, package), source_settings.seed
-    mounting = live_mounting(source_settings, package)
-
-    def take():
-        motion, _ = read_take(path)
-        frames = simulate_readings(motion, layout, seed=seed, fps=package.fps)
-        times = [index / package.fps for index in range(len(frames))]
-        return times, mounting.apply(frames)
-
-    return take, path.name
-
-
-def file_take_frames(path, package, mounts):
-    """A callable giving the sensor CSV ``path``'s ``(times, frames)`` (mounts applied)."""
-    return lambda: read_take_frames(path, package, mounts)
-
-
 def bake_take(context, package):
-    """``(take callable, label, mounts note)`` of what the Bake panel bakes."""
+    """``(take options, label, mounts note)`` of what the Bake panel bakes (the options of a
+    :class:`~mocap_core.host_synthesis.TakeJob`): the Source panel's simulated take, strapped
+    as the panel says and turned by its calibration, or a sensor file with its mounts."""
     bake_settings, source = settings(context).bake, settings(context).source
     if bake_settings.input == 'SOURCE' and source.kind == 'SIMULATED':
-        take, label = simulated_take_frames(source, package)
-        return take, label, ""
+        path = simulated_take(source)
+        mounts = live_mounting(source, package).mounts
+        return ({"bvh": str(path), "seed": source.seed,
+                 "layout": strapping_layout(source, package).to_json(),
+                 "mounts": None if mounts is None else mounts.to_json()}, path.name, "")
     if bake_settings.input == 'SOURCE':
         path = existing_file(source.sensor_file, "sensor file")
         mounts, mounts_path = take_mounts(path, package.layout)
@@ -69,7 +54,8 @@ def bake_take(context, package):
         path = existing_file(bake_settings.sensor_file, "sensor file")
         mounts, mounts_path = bake_mounts(bake_settings, path, package.layout)
     note = f" (mounts: {mounts_path.name})" if mounts_path else ""
-    return file_take_frames(path, package, mounts), path.name, note
+    return ({"sensor_file": str(path), "mounts": None if mounts is None else mounts.to_json()},
+            path.name, note)
 
 
 def missing_take(context):
@@ -119,8 +105,8 @@ class LOWCOST_MOCAP_OT_bake(bpy.types.Operator):
     def execute(self, context):
         package = model_package(context)
         take, label, self._note = bake_take(context, package)
-        run = BakeRun(package, take, RigHandle(armature(context)), bone_map(context),
-                      settings(context).bake.action_name, label).start()
+        run = BakeRun(package, model_path(settings(context)), take, RigHandle(armature(context)),
+                      bone_map(context), settings(context).bake.action_name, label).start()
         runtime.state.bake, runtime.state.bake_status = run, ""
         self._run, self._started = run, time.monotonic()
         wm = context.window_manager
