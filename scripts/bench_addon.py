@@ -187,7 +187,7 @@ def bench_bake(package, frames, obj, bone_map, n_frames):
     return total, synthesis, keying_s, len(keying.action_fcurves(action)) // 4
 
 
-#: How often the stand-in event loop wakes during the threaded bake, s (Blender's timers and
+#: How often the stand-in event loop wakes during the background bake, s (Blender's timers and
 #: redraws come about this often).
 LOOP_INTERVAL_S = 0.01
 

@@ -65,8 +65,8 @@ def parse_args():
     parser = argparse.ArgumentParser(prog="blender_ui_check.py")
     parser.add_argument("--out", type=Path, default=Path.cwd() / "out" / "ui-check",
                         help="where the screenshots and report.json go")
-    parser.add_argument("--skip-training", action="store_true",
-                        help="leave out the training checks (the longest part)")
+    parser.add_argument("--only", nargs="+", choices=SECTIONS, default=SECTIONS,
+                        help="run these parts only (default: all; training is the longest)")
     return parser.parse_args(argv)
 
 
@@ -377,8 +377,10 @@ def tag_viewport():
 
 
 def bake_checks(checks, runtime, args):
-    """A 10,000-frame Bake: Blender keeps redrawing, the keys land on whole frames, the scene's
-    range and the armature's action are set; a second Bake stopped by Esc keys nothing."""
+    """A 10,000-frame Bake: Blender keeps redrawing (its draws counted while the bake runs,
+    against the same seconds with nothing running: software GL on a busy machine draws slowly
+    either way), the keys land on whole frames, the scene's range and the armature's action are
+    set; a second Bake stopped by Esc keys nothing."""
     bake = settings().bake
     bake.input = 'FILE'
     bake.sensor_file = str(sensor_file(args.out / "bake-10000.csv", BAKE_FRAMES))
@@ -387,31 +389,39 @@ def bake_checks(checks, runtime, args):
     redraws = Redraws()
     redraws.install()
     bpy.app.timers.register(tag_viewport)
-    started = time.monotonic()
+    idle_from = time.monotonic()
+    yield 5.0
+    idle_to = started = time.monotonic()
     result = click("bake")
     returned = time.monotonic() - started
     checks.check("Bake starts at once and runs in the background",
                  result == {'RUNNING_MODAL'} and runtime.state.bake is not None,
                  f"{result}, returned in {returned * 1000:.0f} ms")
-    yield 2.0
-    screenshot(checks, "bake-running")
+    yield 1.0
+    screenshot(checks, "bake-running")  # the screenshot blocks drawing: not counted
+    measured_from = time.monotonic()
     yield from wait_for(lambda: runtime.state.bake is None, 600, step=0.1)
     stopped = time.monotonic()
     bpy.app.timers.unregister(tag_viewport)
     redraws.remove()
     seconds = stopped - started
-    sidebar_rate, sidebar_gap = redraws.summary('UI', started, stopped)
-    view_rate, view_gap = redraws.summary('WINDOW', started, stopped)
-    checks.figures.update(bake_10000_s=round(seconds, 1),
-                          bake_sidebar_redraws_per_s=round(sidebar_rate, 1),
-                          bake_sidebar_longest_gap_ms=round(sidebar_gap),
-                          bake_viewport_redraws_per_s=round(view_rate, 1),
-                          bake_viewport_longest_gap_ms=round(view_gap))
+    idle = {region: redraws.summary(region, idle_from, idle_to) for region in ('UI', 'WINDOW')}
+    baking = {region: redraws.summary(region, measured_from, stopped)
+              for region in ('UI', 'WINDOW')}
+    checks.figures.update(
+        bake_10000_s=round(seconds, 1),
+        idle_sidebar_draws_per_s=round(idle['UI'][0], 1),
+        bake_sidebar_draws_per_s=round(baking['UI'][0], 1),
+        bake_sidebar_longest_gap_ms=round(baking['UI'][1]),
+        idle_viewport_draws_per_s=round(idle['WINDOW'][0], 1),
+        bake_viewport_draws_per_s=round(baking['WINDOW'][0], 1),
+        bake_viewport_longest_gap_ms=round(baking['WINDOW'][1]))
+    rate, gap = baking['WINDOW']
     checks.check("a 10,000-frame Bake keeps Blender redrawing",
-                 sidebar_rate >= 2.0 and sidebar_gap < 2000.0,
-                 f"{seconds:.1f} s; sidebar {sidebar_rate:.1f} draws/s (longest gap "
-                 f"{sidebar_gap:.0f} ms), viewport {view_rate:.1f} draws/s (longest gap "
-                 f"{view_gap:.0f} ms)")
+                 rate >= 0.5 * idle['WINDOW'][0] and gap <= max(1000.0, 3 * idle['WINDOW'][1]),
+                 f"{seconds:.1f} s; the viewport drew {rate:.1f} times/s (longest gap "
+                 f"{gap:.0f} ms), {idle['WINDOW'][0]:.1f}/s with nothing running; the sidebar "
+                 f"{baking['UI'][0]:.1f}/s ({idle['UI'][0]:.1f}/s)")
     action = bpy.data.actions.get("Baked10k")
     obj = settings().rig.armature
     keys = module("addon.keying").read_rotation_keys(action, "Hips")[0] if action else []
@@ -703,8 +713,13 @@ def training_checks(checks, runtime, args):
                  f"exit status {job.process.returncode}, {runtime.state.model_status}")
 
 
+#: The parts of the check, in order.
+SECTIONS = ["first-run", "subpanels", "bake", "calibration", "live", "wii", "training"]
+
+
 def steps(checks, args):
-    """The whole check, as a generator of waits (s) driven by a timer."""
+    """The whole check (the parts ``--only`` names), as a generator of waits (s) driven by a
+    timer."""
     runtime = module("addon.runtime")
     bpy.ops.wm.read_homefile()  # the default scene (the cube), and the splash screen closed
     yield 1.0
@@ -716,16 +731,24 @@ def steps(checks, args):
                  "extensions" in sklearn.__file__,
                  f"scikit-learn {sklearn.__version__} from {sklearn.__file__}; Blender's numpy "
                  f"{numpy.__version__}")
-    yield from first_run(checks, runtime, args)
-    runtime = module("addon.runtime")  # enabled again: the modules were reloaded
-    yield from undo_after_record(checks, runtime)
-    yield from subpanels(checks)
-    yield from bake_checks(checks, runtime, args)
-    yield from calibration_steps(checks, runtime, args)
-    yield from live_checks(checks, runtime, args)
-    yield from wii_checks(checks, runtime)
-    if not args.skip_training:
-        yield from training_checks(checks, runtime, args)
+    if "first-run" in args.only:
+        yield from first_run(checks, runtime, args)
+        runtime = module("addon.runtime")  # enabled again: the modules were reloaded
+        yield from undo_after_record(checks, runtime)
+    else:
+        yield from show_sidebar()
+        yield from wait_for(lambda: runtime.state.loaded_model(runtime.state.bundled_model)
+                            is not None, 60)
+        checks.check("Try the Demo", click("try_demo") == {'FINISHED'})
+    parts = {"subpanels": lambda: subpanels(checks),
+             "bake": lambda: bake_checks(checks, runtime, args),
+             "calibration": lambda: calibration_steps(checks, runtime, args),
+             "live": lambda: live_checks(checks, runtime, args),
+             "wii": lambda: wii_checks(checks, runtime),
+             "training": lambda: training_checks(checks, runtime, args)}
+    for name in SECTIONS[1:]:
+        if name in args.only:
+            yield from parts[name]()
 
 
 def main():

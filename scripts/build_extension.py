@@ -399,6 +399,7 @@ def train_default_model(output):
     ``{stage: seconds}`` (reading, fitting, saving). BuildError if the training fails."""
     from mocap_core import DEFAULT_METHOD, TrainingJob, default_takes
 
+    stage_names = ("reading data", "fitting the model")
     takes = [path.relative_to(REPO_ROOT).as_posix() for path in default_takes()]
     print(f"training the default model ({DEFAULT_METHOD} on {len(takes)} embedded takes: "
           "minutes)", flush=True)
@@ -415,7 +416,9 @@ def train_default_model(output):
                     seconds[stage] = now - started
                 stage, started = job.stage, now
             text = job.poll()[2]
-            if text != shown and (":" not in text or "epoch" in text or text.endswith("takes")):
+            done, total, _ = job.takes
+            if text != shown and (job.stage != stage_names[0] or done in (total, 0)
+                                  or done % 10 == 0):
                 print(f"  {job.elapsed_s:6.0f} s  {text}", flush=True)
             shown = text
             time.sleep(0.5)
