@@ -6,32 +6,27 @@ while the model's root stays in place).
 A whole take runs in another Python interpreter (``python -m mocap_core.host_synthesis``),
 not on a thread of the host: a thread synthesizing in Python shares the host's interpreter
 lock, and Blender's drawing, which calls Python for every panel, then waited seconds for its
-turns (a 10,000-frame bake: 0.5 sidebar draws a second). The protocol is the training child's
-(:mod:`~mocap_core.training.job`): the :class:`TakeJob` as one JSON line on the child's stdin,
-kept open (closing it stops the child); the child writes ``{"fraction": f}`` lines as it goes
-and ``{"done": true}`` at the end, the take's times, poses and root positions in an ``.npz``;
-anything else it writes is text, the last line of it the error of a failure.
+turns. The protocol is :mod:`~mocap_core.child_process`'s: the :class:`TakeJob` as one JSON
+line on the child's stdin, kept open (closing it stops the child); the child writes
+``{"frames": n}`` once the take is made, ``{"fraction": f}`` as it goes and ``{"done": true}``
+at the end, the take's times, poses and root positions in an ``.npz``.
 """
 
-import _thread
 import json
 import os
 import shutil
-import subprocess
 import sys
 import tempfile
-import threading
 from dataclasses import asdict, dataclass
-from pathlib import Path
 
 import numpy as np
+
+from .child_process import ChildProcess, stop_with_parent, teller
 
 #: Frames synthesized between two progress reports of a whole take.
 CHUNK_FRAMES = 250
 #: The module the child runs, by its top-level name.
 CHILD_MODULE = "mocap_core.host_synthesis"
-#: How long a cancelled child may take to stop by itself before it is killed, s.
-CANCEL_GRACE_S = 5.0
 
 
 class PoseSynthesis:
@@ -133,9 +128,9 @@ def synthesize_take(job, tell):
     tell({"done": True})
 
 
-class TakeSynthesis:
+class TakeSynthesis(ChildProcess):
     """A whole take's synthesis (a :class:`TakeJob` without its ``output``: ``model`` and the
-    take) in a child process.
+    take) in a child process (:class:`~mocap_core.child_process.ChildProcess`).
 
     Read without blocking: ``fraction`` done (0..1; 0 while the take is made), ``n_frames``
     (once the take is made), ``finished``, and once finished ``times``, ``poses``,
@@ -143,116 +138,43 @@ class TakeSynthesis:
     :meth:`cancel` stops the child and waits for it.
     """
 
+    module = CHILD_MODULE
+    noun = "synthesis"
+
     def __init__(self, model, **take):
         self._folder = tempfile.mkdtemp(prefix="mocap-take-")
-        self.job = TakeJob(model=str(model), output=os.path.join(self._folder, "take.npz"),
-                           **take)
+        super().__init__(TakeJob(model=str(model), output=os.path.join(self._folder, "take.npz"),
+                                 **take))
         self.fraction = 0.0
         self.n_frames = 0
-        self.times = self.poses = self.root_positions = self.error = None
-        self.cancelled = False
-        self.process = None
+        self.times = self.poses = self.root_positions = None
         self._done = False
-        self._last_text = ""
-        self._reader = threading.Thread(target=self._read, name="mocap-take-reader",
-                                        daemon=True)
 
-    @property
-    def finished(self):
-        """True once the child has ended and its result was read."""
-        return self.process is not None and not self._reader.is_alive()
+    def receive(self, message):
+        if "frames" in message:
+            self.n_frames = int(message["frames"])
+        elif "fraction" in message:
+            self.fraction = float(message["fraction"])
+        elif message.get("done"):
+            self._done = True
 
-    def start(self):
-        """Start the child and the thread reading it; returns self."""
-        from .training.process import child_environment
+    def succeeded(self):
+        return self._done
 
-        self.process = subprocess.Popen(
-            [sys.executable, "-m", CHILD_MODULE], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT, env=child_environment(), text=True, encoding="utf-8",
-            errors="replace", bufsize=1)
-        self.process.stdin.write(self.job.to_line())
-        self.process.stdin.flush()
-        self._reader.start()
-        return self
-
-    def cancel(self):
-        """Stop the child (closing its stdin; killed after :data:`CANCEL_GRACE_S`) and wait."""
-        if self.process is None or self.finished:
-            return
-        self.cancelled = True
-        _close_quietly(self.process.stdin)
-        try:
-            self.process.wait(CANCEL_GRACE_S)
-        except subprocess.TimeoutExpired:
-            self.process.kill()
-        self._reader.join()
-
-    def join(self, timeout=None):
-        """Wait for the child (headless use and tests)."""
-        self._reader.join(timeout)
-
-    def _read(self):
-        from .errors import ERROR_PREFIX
-        from .training.job import read_message
-
-        for line in self.process.stdout:
-            message = read_message(line)
-            if message is None:
-                sys.stderr.write(line)
-                self._last_text = line.strip() or self._last_text
-            elif "frames" in message:
-                self.n_frames = int(message["frames"])
-            elif "fraction" in message:
-                self.fraction = float(message["fraction"])
-            elif message.get("done"):
-                self._done = True
-        status = self.process.wait()
-        _close_quietly(self.process.stdin)
-        if self.cancelled:
-            self.error = None
-        elif status != 0 or not self._done:
-            self.error = (self._last_text.removeprefix(ERROR_PREFIX)
-                          or f"the synthesis process ended with exit status {status}")
-        else:
-            self._load()
-        shutil.rmtree(self._folder, ignore_errors=True)
-
-    def _load(self):
-        with np.load(self.job.output) as arrays:
+    def completed(self):
+        """Read the take's result and remove the child's folder."""
+        with np.load(self.spec.output) as arrays:
             self.times = np.array(arrays["times"])
             self.poses = np.array(arrays["poses"])
             self.root_positions = np.array(arrays["root_positions"]) \
                 if "root_positions" in arrays.files else None
         self.fraction = 1.0
 
-
-def _close_quietly(stream):
-    """Close ``stream``, ignoring a pipe the other side has closed already."""
-    try:
-        stream.close()
-    except OSError:
-        pass
-
-
-def _tell(stream):
-    """A ``tell(message)`` writing protocol lines on ``stream`` (the child's stdout)."""
-    from .training.job import message_line
-
-    def tell(message):
-        stream.write(message_line(message))
-        stream.flush()
-
-    return tell
-
-
-def _stop_when_stdin_closes():
-    """Interrupt the main thread (KeyboardInterrupt: exit status 130) when the parent closes
-    stdin (it cancelled, quit or died)."""
-    def wait():
-        sys.stdin.read()
-        _thread.interrupt_main()
-
-    threading.Thread(target=wait, daemon=True).start()
+    def _read(self):
+        try:
+            super()._read()
+        finally:
+            shutil.rmtree(self._folder, ignore_errors=True)
 
 
 def main():
@@ -260,8 +182,8 @@ def main():
     from .errors import guarded
 
     job = TakeJob.from_line(sys.stdin.readline())
-    _stop_when_stdin_closes()
-    return guarded(synthesize_take, job, _tell(sys.stdout))
+    stop_with_parent()
+    return guarded(synthesize_take, job, teller(sys.stdout))
 
 
 if __name__ == "__main__":

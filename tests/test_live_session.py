@@ -263,7 +263,7 @@ def test_a_cancelled_or_failing_take_synthesis_says_so(live, model_files, tmp_pa
         time.sleep(0.01)
     synthesis.cancel()
     assert synthesis.finished and synthesis.cancelled and synthesis.poses is None
-    assert synthesis.process.returncode == 130 and synthesis.error is None
+    assert synthesis.process.returncode == 130 and synthesis.error == "cancelled"
     broken = tmp_path / "broken.csv"
     broken.write_text("time,left_forearm_x\n0.0\n")
     failed = TakeSynthesis(model_files.model, sensor_file=str(broken)).start()

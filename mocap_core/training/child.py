@@ -2,56 +2,18 @@
 first line, runs it (:func:`~.job.train`) under the one-line error policy of
 :func:`~mocap_core.errors.guarded`, and stops when its parent closes stdin or sends SIGTERM."""
 
-import _thread
-import signal
 import sys
-import threading
 
-from ..errors import INTERRUPTED_STATUS, guarded
-from .job import TrainingSpec, message_line, train
-
-
-#: The child's stdout as it started: the protocol's stream (a fit may stand in for
-#: ``sys.stdout`` meanwhile, e.g. to read scikit-learn's epoch lines).
-_PROTOCOL = sys.stdout
-
-
-def _tell(message):
-    """Write one protocol message on the protocol's stream (the child's side)."""
-    _PROTOCOL.write(message_line(message))
-    _PROTOCOL.flush()
-
-
-def _stop_with_parent():
-    """Stop the main thread (``SystemExit(INTERRUPTED_STATUS)``, once: a second one must not break
-    the clean-up of the first) when stdin closes or SIGTERM arrives: the parent cancelled, quit
-    or died. Not a KeyboardInterrupt: scikit-learn's networks catch that and return early, so
-    the training would go on and write a model."""
-    stopping = threading.Event()
-
-    def interrupt_once(*_args):
-        if not stopping.is_set():
-            stopping.set()
-            # ignored from now on: Python's shutdown puts its own handlers back to the default,
-            # which would let the parent's late SIGTERM kill the child (status -15, not 130)
-            signal.signal(signal.SIGTERM, signal.SIG_IGN)
-            signal.signal(signal.SIGINT, signal.SIG_IGN)
-            raise SystemExit(INTERRUPTED_STATUS)
-
-    def wait_for_end_of_stdin():
-        sys.stdin.read()
-        _thread.interrupt_main(signal.SIGINT)
-
-    signal.signal(signal.SIGINT, interrupt_once)
-    signal.signal(signal.SIGTERM, interrupt_once)
-    threading.Thread(target=wait_for_end_of_stdin, daemon=True).start()
+from ..child_process import stop_with_parent, teller
+from ..errors import guarded
+from .job import TrainingSpec, train
 
 
 def main():
     """The child: read the spec from stdin's first line, train, exit as a command does."""
     spec = TrainingSpec.from_line(sys.stdin.readline())
-    _stop_with_parent()
-    return guarded(train, spec, _tell)
+    stop_with_parent()
+    return guarded(train, spec, teller(sys.stdout))
 
 
 if __name__ == "__main__":

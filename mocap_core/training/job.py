@@ -6,11 +6,11 @@ The protocol between the child (:mod:`.child`) and its parent (:mod:`.process`):
 writes the :class:`TrainingSpec` as one JSON line on the child's stdin and keeps stdin open;
 when it closes (the parent cancelled, quit or died) the child stops, and an interrupted save
 leaves no file behind (``fileio.replacing``). The child writes one JSON object a line on stdout
-(:func:`message_line`): ``{"takes": [done, total, item]}`` per take read, ``{"stage": name}``
+(:func:`~mocap_core.child_process.message_line`): ``{"takes": [done, total, item]}`` per take read, ``{"stage": name}``
 per stage (:data:`STAGES`), ``{"step": [what, done, total]}`` as the model's fit goes
 (``progress.fit_step``: a network's epoch...). Anything else it writes (warnings, the one-line ``error:
 <message>`` of :func:`~mocap_core.errors.guarded`, the last line of a traceback) is text
-(:func:`read_message` gives None), passed on to the parent's stderr; the last text line is the
+(:func:`~mocap_core.child_process.read_message` gives None), passed on to the parent's stderr; the last text line is the
 error of a failed training.
 """
 
@@ -73,19 +73,3 @@ def train(spec, tell):
     tell({"stage": STAGES[2]})
     save_model(spec.output, package)
     tell({"stage": STAGES[3]})
-
-
-def read_message(line):
-    """The protocol message (a dict) of one line of the child's output, or None for text."""
-    if not line.startswith("{"):
-        return None
-    try:
-        message = json.loads(line)
-    except ValueError:
-        return None
-    return message if isinstance(message, dict) else None
-
-
-def message_line(message):
-    """One protocol ``message`` (a dict) as the line the child writes."""
-    return json.dumps(message) + "\n"
