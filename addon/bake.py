@@ -1,14 +1,14 @@
 """Baking: a whole take synthesized straight into an action on a rig, keyed on whole scene
 frames.
 
-:class:`BakeRun` is what the Bake operator polls: the take's synthesis runs in a child
-process (the core's :class:`~mocap_core.host_synthesis.TakeSynthesis`), so Blender keeps
-drawing and Esc can stop it; when it is done the poses are retargeted in one vectorized pass, resampled to
-whole scene frames (:func:`~mocap_core.retarget.resample_keys`) and keyed through
-:mod:`.keying`'s fast path. :func:`bake_sensor_file` and :func:`bake_motion` do the same at
-once, for the headless batch script and the benchmark. A sensor file's readings are turned into
-the model's mounting first (``apply_mounts``), with the mounts its caller chose (the take's own,
-beside it, by default).
+:class:`BakeRun` is what the Bake operator polls: the take's synthesis runs in a child process
+(the core's :class:`~mocap_core.host_synthesis.TakeSynthesis`), so Blender keeps drawing and Esc
+can stop it; when it is done the poses are retargeted in one vectorized pass, resampled to whole
+scene frames (:func:`~mocap_core.retarget.resample_keys`) and keyed through :mod:`.keying`'s
+fast path. :func:`bake_sensor_file` and :func:`bake_motion` do the same at once, for the
+headless batch script and the benchmark. A sensor file's readings are turned into the model's
+mounting first (``apply_mounts``), with the mounts its caller chose (the take's own, beside it,
+by default).
 """
 
 import numpy as np

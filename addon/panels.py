@@ -60,7 +60,8 @@ def wrapped_lines(text, width):
     for line in text.splitlines():
         indent = line[:len(line) - len(line.lstrip())]
         lines += textwrap.wrap(line.strip(), width=max(width, len(indent) + 8),
-                               initial_indent=indent, subsequent_indent=indent + ("  " if indent else ""),
+                               initial_indent=indent,
+                               subsequent_indent=indent + ("  " if indent else ""),
                                break_on_hyphens=False)
     return lines
 

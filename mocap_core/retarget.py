@@ -373,10 +373,11 @@ def resample_keys(times, rotations, fps, start_frame, locations=None):
     """Keys on whole scene frames for a take sampled at ``times (F,)`` s (increasing).
 
     Time ``t`` falls on scene frame ``start_frame + (t - t_0) * fps`` (``fps``: the scene's
-    rate, Hz; ``start_frame`` a whole frame). Every whole frame from ``start_frame`` to the
-    last one the take covers (within :data:`FRAME_TOLERANCE`) gets a key: ``rotations (F, B, 4)`` interpolated by slerp between
-    the two samples around it (made continuous first), ``locations (F, 3)`` linearly. A frame
-    that falls on a sample takes that sample as it is. Returns :class:`Keys`."""
+    rate, Hz; ``start_frame`` a whole frame). Every whole frame from ``start_frame`` to the last
+    one the take covers (within :data:`FRAME_TOLERANCE`) gets a key: ``rotations (F, B, 4)``
+    interpolated by slerp between the two samples around it (made continuous first), ``locations
+    (F, 3)`` linearly. A frame that falls on a sample takes that sample as it is. Returns
+    :class:`Keys`."""
     times = np.asarray(times, dtype=np.float64)
     if len(times) == 0:
         raise ValueError("nothing to key: the take has no frames")

@@ -265,7 +265,8 @@ def first_run(checks, runtime, args):
     obj = settings().rig.armature
     checks.check("the demo's armature is added beside the cube and chosen",
                  obj is not None and obj.name == "MocapDemo" and obj.location.x > 1.0,
-                 None if obj is None else f"{obj.name} at {tuple(round(v, 2) for v in obj.location)}")
+                 None if obj is None else
+                 f"{obj.name} at {tuple(round(v, 2) for v in obj.location)}")
     yield 0.5
     screenshot(checks, "first-run-2-demo")
     start_live(checks, runtime, "first run")  # click 3

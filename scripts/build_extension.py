@@ -5,7 +5,7 @@
                                                       # default model, check the wheels alone,
                                                       # validate, build one .zip per platform
     python scripts/build_extension.py --platform linux-x64 --python 3.13   # one platform/Python
-    python scripts/build_extension.py --no-fetch      # the manifest's list, wheels already in wheels/
+    python scripts/build_extension.py --no-fetch      # the manifest's list, the wheels in wheels/
     python scripts/build_extension.py --no-wheels --no-model    # a bare package (tests)
 
 Steps:

@@ -1,7 +1,8 @@
-"""The Bake operator through the registered add-on: the take synthesized in a child process
-while the modal operator watches, keys on whole scene frames (resampled, or the scene set to the take's
-rate), the frame range and the active action set, Esc cancelling with nothing keyed; the Source
-panel's simulated take baked; the rig operators."""
+"""The Bake operator through the registered add-on: the take synthesized in a child process while
+the modal operator watches, keys on whole scene frames (resampled, or the scene set to the
+take's rate), the frame range and the active action set, Esc cancelling with nothing keyed; the
+Source panel's simulated take baked; the rig operators.
+"""
 
 import time
 import types
@@ -204,7 +205,8 @@ def test_two_joints_on_one_bone_is_a_clear_error_never_a_silent_map(registered):
     registered.bake.input = 'FILE'
     registered.source.sensor_file = registered.bake.sensor_file = str(small_model_files()[1])
     attempts = (bpy.ops.lowcost_mocap.bake, bpy.ops.lowcost_mocap.live,
-                lambda: bpy.ops.lowcost_mocap.bone_map_save(filepath=str(temp_dir() / "never.json")))
+                lambda: bpy.ops.lowcost_mocap.bone_map_save(
+                    filepath=str(temp_dir() / "never.json")))
     for attempt in attempts:
         with pytest.raises(RuntimeError, match="the Rig panel's bone map: bone 'mixamorig:Neck1'"):
             attempt()

@@ -6,12 +6,12 @@ The protocol between the child (:mod:`.child`) and its parent (:mod:`.process`):
 writes the :class:`TrainingSpec` as one JSON line on the child's stdin and keeps stdin open;
 when it closes (the parent cancelled, quit or died) the child stops, and an interrupted save
 leaves no file behind (``fileio.replacing``). The child writes one JSON object a line on stdout
-(:func:`~mocap_core.child_process.message_line`): ``{"takes": [done, total, item]}`` per take read, ``{"stage": name}``
-per stage (:data:`STAGES`), ``{"step": [what, done, total]}`` as the model's fit goes
-(``progress.fit_step``: a network's epoch...). Anything else it writes (warnings, the one-line ``error:
-<message>`` of :func:`~mocap_core.errors.guarded`, the last line of a traceback) is text
-(:func:`~mocap_core.child_process.read_message` gives None), passed on to the parent's stderr; the last text line is the
-error of a failed training.
+(:func:`~mocap_core.child_process.message_line`): ``{"takes": [done, total, item]}`` per take
+read, ``{"stage": name}`` per stage (:data:`STAGES`), ``{"step": [what, done, total]}`` as the
+model's fit goes (``progress.fit_step``: a network's epoch...). Anything else it writes
+(warnings, the one-line ``error: <message>`` of :func:`~mocap_core.errors.guarded`, the last
+line of a traceback) is text (:func:`~mocap_core.child_process.read_message` gives None), passed
+on to the parent's stderr; the last text line is the error of a failed training.
 """
 
 import json
