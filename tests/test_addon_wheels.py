@@ -54,15 +54,23 @@ IMPORT_SCRIPT = textwrap.dedent('''
 @pytest.fixture(scope="module")
 def built_package():
     """This platform's package, built with the wheels pip resolves for this Python."""
+    from addon_support import small_model_files
+
     out = temp_dir() / "extension-wheels"
     result = subprocess.run(
         [sys.executable, str(REPO_ROOT / "scripts" / "build_extension.py"), "--platform", PLATFORM,
-         "--python", PYTHON, "--wheels-dir", str(out / "wheels"), "--output-dir", str(out)],
+         "--python", PYTHON, "--wheels-dir", str(out / "wheels"), "--output-dir", str(out),
+         "--model-file", str(small_model_files()[0])],
         capture_output=True, text=True, timeout=900)
     assert result.returncode == 0, result.stderr
     built = [Path(line.split(" ", 1)[1]) for line in result.stdout.splitlines()
              if line.startswith("built ")]
     assert len(built) == 1
+    # the build's own check: this Python, with the numpy Blender ships for it, imports the
+    # bundled wheels alone and runs the bundled model
+    numpy = build_extension.BLENDER_NUMPY[PYTHON]
+    assert any(line.startswith(f"wheel check: Python {PYTHON}.") and f"numpy {numpy}" in line
+               and line.endswith("import and run knn") for line in result.stdout.splitlines())
     return built[0]
 
 

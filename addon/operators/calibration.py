@@ -20,9 +20,9 @@ from ...mocap_core import (BackgroundSource, CalibrationRun, ReplaySource, Simul
                            WiiSource, guided_routine, routine_motion)
 from .. import runtime
 from ..scene_setup import show_default_assignment
-from .common import (busy, existing_file, missing_model, missing_source, model_package,
-                     poll_needs, push_undo, redraw_sidebar, reports_errors, sensor_assignment,
-                     set_row_mount, settings, source_key, strapping_layout)
+from .common import (busy, calibrated_rows, existing_file, missing_model, missing_source,
+                     model_package, poll_needs, push_undo, redraw_sidebar, reports_errors,
+                     sensor_assignment, set_row_mount, settings, source_key, strapping_layout)
 
 #: How often the Calibrate operator polls its run, s.
 POLL_INTERVAL_S = 0.1
@@ -156,7 +156,10 @@ class LOWCOST_MOCAP_OT_calibrate_cancel(bpy.types.Operator):
     @classmethod
     def poll(cls, context):
         run = runtime.state.calibration
-        return run is not None and not run.finished
+        if run is None or run.finished:
+            cls.poll_message_set("No calibration is running")
+            return False
+        return True
 
     def execute(self, context):
         runtime.state.cancel_calibration()
@@ -176,6 +179,9 @@ class LOWCOST_MOCAP_OT_calibration_forget(bpy.types.Operator):
     def poll(cls, context):
         if runtime.state.live is not None:
             cls.poll_message_set("Stop Live first")
+            return False
+        if not calibrated_rows(settings(context).source):
+            cls.poll_message_set("Nothing is calibrated for this source")
             return False
         return poll_needs(cls, context, busy)
 

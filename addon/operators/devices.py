@@ -24,6 +24,13 @@ from .common import (UserError, missing_model, model_package, poll_needs, push_u
 SCAN_POLL_INTERVAL_S = 0.1
 
 
+def missing_rows(context):
+    """The tooltip of a button that needs the model's sensor rows (None: there are some)."""
+    if not len(settings(context).source.sensors):
+        return "No sensors to assign yet: Scan, or Default Assignment (the model's sensors)"
+    return None
+
+
 def show_remotes(remotes, message):
     """Keep what a Scan found for the Source panel (runtime state): ``remotes`` (the
     ScannedRemote list) and ``message`` (text, "" for none)."""
@@ -168,6 +175,10 @@ class LOWCOST_MOCAP_OT_assignment_save(bpy.types.Operator, ExportHelper):
     filename_ext = ".json"
     filter_glob: StringProperty(default="*.json", options={'HIDDEN'})
 
+    @classmethod
+    def poll(cls, context):
+        return poll_needs(cls, context, missing_rows)
+
     def invoke(self, context, event):
         self.filepath = settings(context).source.assignment_path or "sensor_assignment.json"
         return super().invoke(context, event)
@@ -192,6 +203,10 @@ class LOWCOST_MOCAP_OT_assignment_load(bpy.types.Operator, ImportHelper):
     bl_options = {'REGISTER', 'UNDO'}
 
     filter_glob: StringProperty(default="*.json", options={'HIDDEN'})
+
+    @classmethod
+    def poll(cls, context):
+        return poll_needs(cls, context, missing_rows)
 
     @reports_errors
     def execute(self, context):
