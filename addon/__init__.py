@@ -20,10 +20,11 @@ _register_classes, _unregister_classes = bpy.utils.register_classes_factory(CLAS
 
 
 def _load_previews():
-    """The add-on's preview collection with the strapping picture (if it is shipped)."""
+    """The add-on's preview collection with the strapping pictures (``strapping``, and one a
+    sensor: ``strapping-<n>``) that the extension ships."""
     previews = bpy.utils.previews.new()
-    if runtime.STRAPPING_IMAGE.is_file():
-        previews.load("strapping", str(runtime.STRAPPING_IMAGE), 'IMAGE')
+    for path in sorted(runtime.IMAGES.glob("strapping*.png")):
+        previews.load(path.stem, str(path), 'IMAGE')
     return previews
 
 

@@ -37,11 +37,11 @@ NONE_TOGGLE_SHARE = 0.4
 #: Share of a calibration row taken by the sensor's name (the rest: its status, or the status
 #: goes on a line of its own when it is longer than that share holds).
 CALIBRATION_LABEL_SHARE = 0.6
-#: The strapping picture's size in the sidebar (``template_icon`` scale: 20 px a unit).
+#: The strapping picture's size in the sidebar (``template_icon`` scale: 20 px a unit), and a
+#: sensor's picture's beside its text, with the share of the row it takes.
 STRAPPING_SCALE = 12.0
-#: A sidebar at least this wide (px at a UI scale of 1) shows the strapping picture beside
-#: its text; a narrower one above it.
-SIDE_BY_SIDE_PX = 520
+SENSOR_PICTURE_SCALE = 3.6
+SENSOR_PICTURE_SHARE = 0.28
 
 
 def line_chars(context, share=1.0):
@@ -117,35 +117,35 @@ class MocapPanel:
 # ---------------------------------------------------------------------- getting started
 
 def checklist(context):
-    """The Getting Started steps: ``[(done, title, detail), ...]`` of the scene as it is."""
+    """The Getting Started steps: ``[(done, title, detail, next step or None), ...]`` of the
+    scene as it is; the detail is a few words (it sits beside the title in the sidebar), the
+    next step what to do when it is not done."""
     scene_settings = context.scene.lowcost_mocap
     source, rig = scene_settings.source, scene_settings.rig
     package = current_model(scene_settings)
     state = runtime.state
-    model_detail = missing_model(context) or (
-        f"{'pretrained ' if not scene_settings.model.filepath else ''}{package.method}")
+    pretrained = "pretrained " if not scene_settings.model.filepath else ""
     source_names = {'SIMULATED': "Simulated", 'FILE': "Sensor File", 'WII': "Wii Remotes"}
-    source_detail = missing_source(context) or source_names[source.kind] + (
-        f", take {source.take}" if source.kind == 'SIMULATED' and source.take != 'FILE' else "")
-    mapped = sum(1 for item in rig.bone_map if item.bone)
-    rig_detail = missing_rig(context) or f"{rig.armature.name}, {mapped} bones mapped"
+    take = f" {source.take}" if source.kind == 'SIMULATED' and source.take != 'FILE' else ""
     calibrated = calibrated_rows(source)
     needs_calibration = not (source.kind == 'SIMULATED' and source.strapping == 'MODEL')
-    calibrate_detail = (f"{len(calibrated)} sensors calibrated" if calibrated else
-                        "Source panel: Calibrate" if needs_calibration else
-                        "optional: the simulated sensors sit as trained")
     live_done = state.live is not None or state.live_ran
     takes = keying.keyed_takes()
-    return [
-        (package is not None, "Model", model_detail),
-        (missing_source(context) is None, "Source", source_detail),
-        (missing_rig(context) is None, "Rig", rig_detail),
-        (bool(calibrated) or not needs_calibration, "Calibrate", calibrate_detail),
-        (live_done, "Live", "running" if state.live is not None else
-         ("done" if live_done else "Live panel: Start Live")),
-        (bool(takes), "Record or Bake", f"{len(takes)} take(s): {takes[-1].name}" if takes
-         else "Live panel: Record, or Bake panel: Bake"),
+    steps = [
+        ("Model", missing_model(context),
+         package and f"{pretrained}{package.method}", "load or train"),
+        ("Source", missing_source(context), source_names[source.kind] + take, "to choose"),
+        ("Rig", missing_rig(context), rig.armature and rig.armature.name, "to choose"),
+        ("Calibrate", None if calibrated or not needs_calibration else
+         "Calibrate the sensors (Source panel)",
+         f"{len(calibrated)} sensors" if calibrated else "optional", "to do"),
+        ("Live", None if live_done else "Start Live (Live panel)",
+         "running" if state.live is not None else "done", "to do"),
+        ("Record/Bake", None if takes else "Record while live, or Bake (Bake panel)",
+         takes and f"{len(takes)}: {takes[-1].name}", "to do"),
     ]
+    return [(missing is None, title, done_text if missing is None else to_do, missing)
+            for title, missing, done_text, to_do in steps]
 
 
 class VIEW3D_PT_mocap_start(MocapPanel, bpy.types.Panel):
@@ -156,11 +156,15 @@ class VIEW3D_PT_mocap_start(MocapPanel, bpy.types.Panel):
     def draw(self, context):
         layout = self.layout
         layout.operator("lowcost_mocap.try_demo", icon='PLAY')
+        steps = checklist(context)
         column = layout.column(align=True)
-        for done, title, detail in checklist(context):
+        for done, title, detail, _ in steps:
             split = column.split(factor=0.45, align=True)
             split.label(text=title, icon='CHECKBOX_HLT' if done else 'CHECKBOX_DEHLT')
             split.label(text=detail)
+        following = next((missing for done, _, _, missing in steps if not done), None)
+        if following is not None:
+            draw_lines(layout, context, f"Next: {following}", 'FORWARD')
 
 
 # ---------------------------------------------------------------------------- the model
@@ -345,45 +349,41 @@ def draw_calibration_row(layout, context, name, ok, status):
     split.label(text=status)
 
 
-def strapping_icon():
-    """The icon id of the strapping picture (0 when it could not be loaded)."""
+def strapping_icon(name="strapping"):
+    """The icon id of a strapping picture (``strapping``, or ``strapping-<n>`` of sensor n; 0
+    when it could not be loaded)."""
     previews = runtime.state.previews
-    return previews["strapping"].icon_id if previews is not None and "strapping" in previews \
-        else 0
+    return previews[name].icon_id if previews is not None and name in previews else 0
 
 
 def draw_strapping(layout, context, scene_settings):
-    """The Strapping Guide: the recommended strapping (the one the model is trained with) as a
-    picture beside its text (above it in a narrow sidebar): per sensor its number in the
-    picture, the remote carrying it, the device and where and which way it is strapped."""
-    region = getattr(context, "region", None)
-    wide = region is not None and region.width >= SIDE_BY_SIDE_PX * \
-        context.preferences.system.ui_scale
-    if wide:
-        split = layout.split(factor=0.45)
-        picture, text = split.column(), split.column()
-    else:
-        picture = text = layout.column()
+    """The Strapping Guide: the recommended strapping (the one the model is trained with), the
+    whole of it as a picture, then per sensor its own picture beside its text: its number in
+    the whole picture, the remote carrying it, the device and where and which way it is
+    strapped."""
     icon = strapping_icon()
     if icon:
-        picture.template_icon(icon_value=icon, scale=STRAPPING_SCALE)
-    share = 0.55 if wide else 1.0
-    draw_lines(text, context, "Straps about 4 cm wide. Nunchuk cables run over the elbow or "
-               "knee to their remote's port. The numbers are the picture's.", share=share)
+        layout.template_icon(icon_value=icon, scale=STRAPPING_SCALE)
+    draw_lines(layout, context, "Straps about 4 cm wide. Nunchuk cables run over the elbow or "
+               "knee to their remote's port.")
     package = current_model(scene_settings)
     remotes = {row.name: row.remote for row in scene_settings.source.sensors}
     sensors = (package.layout if package else SensorLayout.default()).sensors
     for index, spec in enumerate(sensors):
-        column = text.column(align=True)
-        column.label(text=f"{index + 1}. {spec.name}: remote "
-                          f"{remotes.get(spec.name, index // 2 + 1)}")
+        row = layout.split(factor=SENSOR_PICTURE_SHARE)
+        picture, text = row.column(), row.column(align=True)
+        icon = strapping_icon(f"strapping-{index + 1}")
+        if icon:
+            picture.template_icon(icon_value=icon, scale=SENSOR_PICTURE_SCALE)
+        text.label(text=f"{index + 1}. {spec.name}: remote "
+                        f"{remotes.get(spec.name, index // 2 + 1)}")
         words = strapping_words(spec.bone, spec.device)
         if words is None:
-            column.label(text="as the model's layout says", icon='BLANK1')
+            text.label(text="as the model's layout says")
             continue
         device, where, how = words
-        draw_lines(column, context, f"{device} on the {where}", 'BLANK1', share)
-        draw_lines(column, context, how, 'BLANK1', share)
+        draw_lines(text, context, f"{device} on the {where}", share=1.0 - SENSOR_PICTURE_SHARE)
+        draw_lines(text, context, how, share=1.0 - SENSOR_PICTURE_SHARE)
 
 
 def draw_wii(layout, context, source):
@@ -549,7 +549,7 @@ def draw_stats(layout, stats, recording=False):
     rate = stats.rate_hz
     column.label(text="Shown: " + ("measuring..." if rate is None else
                                    f"{rate:.1f} poses/s"))
-    column.label(text="(how often the viewport redraws here)", icon='BLANK1')
+    column.label(text="(the viewport's redraw rate)", icon='BLANK1')
     tick = stats.tick_ms
     column.label(text="Tick: " + ("-" if tick is None
                                   else f"{tick:.2f} ms (max {stats.tick_max_ms:.1f})"))

@@ -19,8 +19,9 @@ PACKAGE_ROOT = Path(__file__).resolve().parents[1]
 #: absent in a checkout until built) and what the build recorded of it.
 BUNDLED_MODEL = PACKAGE_ROOT / "models" / "default_model.npz"
 BUNDLED_INFO = PACKAGE_ROOT / "models" / "default_model.json"
-#: The strapping picture (``scripts/draw_strapping.py``).
-STRAPPING_IMAGE = Path(__file__).resolve().parent / "images" / "strapping.png"
+#: The add-on's pictures: the strapping, whole and a sensor at a time
+#: (``scripts/draw_strapping.py``).
+IMAGES = Path(__file__).resolve().parent / "images"
 
 
 class RuntimeState:

@@ -258,8 +258,8 @@ def first_run(checks, runtime, args):
                  f"{runtime.state.model_status}, {loaded:.1f} s after enabling")
     checklist = module("addon.panels").checklist(bpy.context)
     checks.check("enabled: Getting Started ticks the model and the source, not the rig",
-                 [done for done, _, _ in checklist][:3] == [True, True, False],
-                 "; ".join(f"{title}: {detail}" for _, title, detail in checklist))
+                 [done for done, _, _, _ in checklist][:3] == [True, True, False],
+                 "; ".join(f"{title}: {detail}" for _, title, detail, _ in checklist))
     yield from sidebar_pages(checks, "first-run-1-enabled")
     checks.check("Try the Demo", click("try_demo") == {'FINISHED'})  # click 2
     obj = settings().rig.armature
@@ -332,9 +332,10 @@ def subpanels(checks):
     settings().source.show_strapping = True
     yield 0.5
     previews = module("addon.runtime").state.previews
-    checks.check("the strapping picture is loaded", "strapping" in previews and
-                 previews["strapping"].icon_id != 0,
-                 f"icon {previews['strapping'].icon_id if 'strapping' in previews else None}")
+    names = ["strapping"] + [f"strapping-{n}" for n in range(1, 9)]
+    checks.check("the strapping pictures are loaded (the whole, and one beside each sensor)",
+                 all(name in previews and previews[name].icon_id != 0 for name in names),
+                 f"icons {[previews[name].icon_id for name in names if name in previews]}")
     yield from sidebar_pages(checks, "strapping-guide")
     settings().source.show_strapping = False
     settings().rig.show_bone_map = True

@@ -1,14 +1,16 @@
-"""Draw the recommended strapping as a picture: ``addon/images/strapping.png``.
+"""Draw the recommended strapping as pictures: ``addon/images/strapping.png`` and one a sensor,
+``strapping-<n>.png``.
 
-    python scripts/draw_strapping.py [--output PATH]
+    python scripts/draw_strapping.py [--output-dir DIR]
 
 A front view of the embedded CMU skeleton (subject 01) at rest, with each sensor of the default
 layout (``SensorLayout.default()``) drawn where it is strapped: a Wii Remote (white) or a Nunchuk
 (grey) along its limb, its front end dark (the IR end of a remote, the C/Z end of a Nunchuk), an
 arrow for the face that looks out (the buttons, the stick) and the sensor's number, which is its
-row in the add-on's Strapping panel. Everything comes from the core's layout and skeleton, so
-the picture changes with them; run this again when they do (the same matplotlib draws the same
-bytes: no date or version is written into the file).
+row in the add-on's Strapping Guide. Each sensor's own picture (small: beside its row of text)
+shows the body with that sensor alone, ringed. Everything comes from the core's layout and
+skeleton, so the pictures change with them; run this again when they do (the same matplotlib
+draws the same bytes: no date or version is written into the files).
 """
 
 import argparse
@@ -18,11 +20,12 @@ from pathlib import Path
 import numpy as np
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-OUTPUT = REPO_ROOT / "addon" / "images" / "strapping.png"
+OUTPUT_DIR = REPO_ROOT / "addon" / "images"
 #: The take whose skeleton is drawn (its rest pose: the T-pose the layout's offsets are of).
 SKELETON_TAKE = "01_01"
-#: Picture size, px (square: Blender shows previews square).
+#: Picture sizes, px (square: Blender shows previews square): the whole strapping, one sensor.
 SIZE_PX = 512
+SENSOR_SIZE_PX = 160
 #: Device sizes along and across the limb, m (a Wii Remote is 14.8 x 3.6 cm, a Nunchuk about
 #: 10 x 3.8), and how far a device sits off the bone's line toward its face, m.
 DEVICE_SIZE_M = {"wiimote": (0.148, 0.036), "nunchuk": (0.10, 0.038)}
@@ -35,7 +38,8 @@ COLOURS = {"bone": "#9aa0a6", "wiimote": "#f4f4f4", "nunchuk": "#b8b8b8", "front
 
 def parse_args(argv):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--output", type=Path, default=OUTPUT, help="the PNG to write")
+    parser.add_argument("--output-dir", type=Path, default=OUTPUT_DIR,
+                        help="where the PNGs go")
     return parser.parse_args(argv)
 
 
@@ -93,8 +97,9 @@ def draw_device(axes, device, centre, along, face, number):
               color=COLOURS["text"], zorder=6)
 
 
-def draw(output):
-    """Write the picture to ``output``."""
+def draw(output, highlight=None):
+    """Write a picture to ``output``: every sensor numbered with the legend, or with
+    ``highlight`` (a sensor's index) that sensor alone, ringed, and no legend."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -107,8 +112,9 @@ def draw(output):
     motion, _ = read_take(path)
     skeleton = motion.skeleton
     positions = rest_positions(skeleton)
-    figure = pyplot.figure(figsize=(SIZE_PX / 100, SIZE_PX / 100), dpi=100)
-    axes = figure.add_axes((0, 0.1, 1, 0.9))
+    size = SIZE_PX if highlight is None else SENSOR_SIZE_PX
+    figure = pyplot.figure(figsize=(size / 100, size / 100), dpi=100)
+    axes = figure.add_axes((0, 0.1, 1, 0.9) if highlight is None else (0, 0, 1, 1))
     axes.set_aspect("equal")
     axes.axis("off")
     for joint, parent in enumerate(skeleton.parents):
@@ -119,9 +125,19 @@ def draw(output):
     head = positions[skeleton.index("Head")]
     axes.add_patch(Circle(head[:2] + [0, 0.09], 0.09, facecolor="none",
                           edgecolor=COLOURS["bone"], linewidth=4, zorder=1))
-    for number, (_, device, centre, along, face) in enumerate(
-            sensor_places(skeleton, SensorLayout.default(skeleton)), start=1):
-        draw_device(axes, device, centre, along, face, number)
+    places = sensor_places(skeleton, SensorLayout.default(skeleton))
+    for number, (_, device, centre, along, face) in enumerate(places, start=1):
+        if highlight is None:
+            draw_device(axes, device, centre, along, face, number)
+        elif number == highlight + 1:
+            draw_device(axes, device, centre, along, face, "")
+            axes.add_patch(Circle(centre[:2], 0.16, facecolor="none", edgecolor=COLOURS["arrow"],
+                                  linewidth=3, zorder=7))
+    if highlight is not None:
+        axes.set_xlim(-0.85, 0.85)
+        axes.set_ylim(-1.0, 0.7)
+        save(figure, output)
+        return
     for x, side in ((-0.62, "right"), (0.62, "left")):
         axes.text(x, -0.95, f"their {side}", ha="center", color=COLOURS["text"], fontsize=11)
     axes.set_xlim(-0.85, 0.85)
@@ -134,15 +150,30 @@ def draw(output):
               Patch(facecolor=COLOURS["arrow"], label="face out")]
     figure.legend(handles=legend, loc="lower center", ncol=2, frameon=False, fontsize=11,
                   labelcolor=COLOURS["text"])
+    save(figure, output)
+
+
+def save(figure, output):
+    """Write ``figure`` as a transparent PNG without metadata that changes (no date, no
+    version) and close it."""
+    from matplotlib import pyplot
+
     output.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(output, transparent=True, metadata={"Software": None})
     pyplot.close(figure)
 
 
 def main(argv=None):
+    from mocap_core import SensorLayout
+
     args = parse_args(sys.argv[1:] if argv is None else argv)
-    draw(args.output)
-    print(f"wrote {args.output}")
+    outputs = [args.output_dir / "strapping.png"]
+    draw(outputs[0])
+    for index in range(len(SensorLayout.default().sensors)):
+        outputs.append(args.output_dir / f"strapping-{index + 1}.png")
+        draw(outputs[-1], highlight=index)
+    for path in outputs:
+        print(f"wrote {path}")
     return 0
 
 

@@ -374,7 +374,8 @@ def test_the_strapping_guide_names_every_sensors_place_beside_its_picture(scene)
     recorder = draw_source_panel()
     labels = recorder.labels
     text = " ".join(labels)
-    assert "strapping" in runtime.state.previews  # the picture (drawn where there is a GPU)
+    previews = runtime.state.previews  # the pictures (drawn where there is a GPU)
+    assert {"strapping"} | {f"strapping-{n}" for n in range(1, 9)} <= set(previews.keys())
     for index, name in enumerate(scene.package.layout.names):
         assert f"{index + 1}. {name}: remote {2 if index == 4 else index // 2 + 1}" in labels
     assert "Wii Remote on the back of the left forearm" in text

@@ -89,7 +89,7 @@ def test_package_holds_the_add_on_but_no_tests_or_scripts(package_zip):
     assert "blender_manifest.toml" in names and "__init__.py" in names
     assert "addon/panels.py" in names and "mocap_core/quat.py" in names
     assert "models/default_model.npz" in names and "models/default_model.json" in names
-    assert "addon/images/strapping.png" in names
+    assert "addon/images/strapping.png" in names and "addon/images/strapping-8.png" in names
     assert not [n for n in names if n.startswith(("tests/", "scripts/", ".ci/", "docs/"))]
     assert not [n for n in names if "__pycache__" in n]
 

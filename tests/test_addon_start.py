@@ -33,7 +33,7 @@ def first_run():
 
 def ticks(context):
     """The checklist as ``{title: done}``."""
-    return {title: done for done, title, _ in panels.checklist(context)}
+    return {title: done for done, title, _, _ in panels.checklist(context)}
 
 
 def test_the_pretrained_model_and_the_simulated_take_are_there_from_the_start(first_run):
@@ -42,11 +42,14 @@ def test_the_pretrained_model_and_the_simulated_take_are_there_from_the_start(fi
     assert settings.model.filepath == "" and settings.source.kind == 'SIMULATED'
     assert settings.source.take == properties.DEMO_TAKE
     assert ticks(bpy.context) == {"Model": True, "Source": True, "Rig": False,
-                                  "Calibrate": True, "Live": False, "Record or Bake": False}
+                                  "Calibrate": True, "Live": False, "Record/Bake": False}
     recorder = PanelRecorder()
     panels.VIEW3D_PT_mocap_start.draw(SimpleNamespace(layout=recorder), bpy.context)
     assert recorder.operators == ["lowcost_mocap.try_demo"]
-    assert "Choose the armature to drive (Rig panel), or Add Model Armature" in recorder.labels
+    assert ["pretrained knn", "Simulated 05_18", "to choose", "optional", "to do", "to do"] == [
+        recorder.labels[recorder.labels.index(title) + 1] for title in ticks(bpy.context)]
+    next_step = " ".join(recorder.labels[recorder.labels.index("Record/Bake") + 2:])
+    assert next_step == "Next: Choose the armature to drive (Rig panel), or Add Model Armature"
     assert not bpy.ops.lowcost_mocap.live.poll()  # greyed out: no rig yet
 
 

@@ -3,6 +3,7 @@ each button needs before it can run (its poll and the tooltip saying what is mis
 
 import functools
 import os
+from pathlib import Path
 
 import bpy
 
@@ -88,12 +89,29 @@ def existing_file(path, what):
 
 
 def take_folder(live_settings):
-    """The folder for take CSVs (created); UserError if relative to an unsaved .blend."""
+    """The folder for take CSVs (created): the Takes Folder, or, while it is relative to a
+    .blend never saved, ``takes`` in the add-on's folder of Blender's user data (a first take
+    needs no saving first)."""
     if live_settings.take_dir.startswith("//") and not bpy.data.filepath:
-        raise UserError("save the .blend first, or choose an absolute Takes Folder")
-    folder = absolute(live_settings.take_dir)
+        folder = user_data_folder() / "takes"
+    else:
+        folder = absolute(live_settings.take_dir)
     os.makedirs(folder, exist_ok=True)
     return folder
+
+
+#: The add-on's top package (``bl_ext.<repository>.lowcost_mocap`` when installed as an
+#: extension): this module is ``<top>.addon.operators.common``.
+ADDON_PACKAGE = __package__.rsplit(".", 2)[0]
+
+
+def user_data_folder():
+    """The add-on's folder in Blender's user data (created): the extension's user folder when
+    installed as an extension, else ``<user datafiles>/lowcost_mocap``."""
+    if ADDON_PACKAGE.startswith("bl_ext."):
+        return Path(bpy.utils.extension_path_user(ADDON_PACKAGE, create=True))
+    return Path(bpy.utils.user_resource('DATAFILES', path=ADDON_PACKAGE.rpartition(".")[2],
+                                        create=True))
 
 
 def redraw_sidebar(context=None, sidebar_only=False):

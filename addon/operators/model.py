@@ -7,7 +7,6 @@ autosave while a modal operator runs, and a training can take twenty minutes.
 """
 
 import time
-from pathlib import Path
 
 import bpy
 from bpy.props import StringProperty
@@ -17,15 +16,12 @@ from ...mocap_core import (DEFAULT_METHOD, TrainingJob, default_takes, expected_
 from .. import runtime
 from ..scene_setup import absolute, show_model
 from .common import (UserError, model_package, push_undo, redraw_sidebar, reports_errors,
-                     settings)
+                     settings, user_data_folder)
 
 #: How often a training is polled, s.
 POLL_INTERVAL_S = 0.25
 #: File name of a retrained default model in the add-on's user data folder.
 DEFAULT_MODEL_FILE = "default_model.npz"
-#: The add-on's top package (``bl_ext.<repository>.lowcost_mocap`` when installed as an
-#: extension): this module is ``<top>.addon.operators.model``.
-ADDON_PACKAGE = __package__.rsplit(".", 2)[0]
 
 
 class LOWCOST_MOCAP_OT_load_model(bpy.types.Operator):
@@ -62,15 +58,6 @@ def panel_training_job(context, output_path):
     return TrainingJob(absolute(model.train_input), model.method,
                        form_params(model.method, fields), absolute(output_path),
                        seed=model.seed)
-
-
-def user_data_folder():
-    """The add-on's folder in Blender's user data (created): the extension's user folder when
-    installed as an extension, else ``<user datafiles>/lowcost_mocap``."""
-    if ADDON_PACKAGE.startswith("bl_ext."):
-        return Path(bpy.utils.extension_path_user(ADDON_PACKAGE, create=True))
-    return Path(bpy.utils.user_resource('DATAFILES', path=ADDON_PACKAGE.rpartition(".")[2],
-                                        create=True))
 
 
 def default_model_path(model_settings):
