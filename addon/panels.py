@@ -50,7 +50,7 @@ def line_chars(context, share=1.0):
     if region is None or region.width <= 1:
         return int(DEFAULT_LINE_CHARS * share)
     scale = context.preferences.system.ui_scale
-    return max(16, int((region.width * share - LINE_MARGIN_PX * scale) / (CHAR_WIDTH_PX * scale)))
+    return max(16, int((region.width - LINE_MARGIN_PX * scale) * share / (CHAR_WIDTH_PX * scale)))
 
 
 def wrapped_lines(text, width):
