@@ -8,8 +8,8 @@ frames, the frame range and the active action set) and one stopped by Esc; a cal
 Simulated source strapped 90 degrees off and one with the forearm remotes swapped; Live on a
 sensor file through a rename, undo, redo, deleting the armature, a take recorded to the end of
 the replay and a file load; a Scan without remotes and its setup steps copied; training from the
-Model panel (a short ``lle``, then Train Default Model: its expected time, its progress per
-epoch, Blender's autosave meanwhile, Cancel). Screenshots of the sidebar at its default width
+Model panel (a short ``lle``; a small ``guided``, its progress per epoch; Train Default Model:
+its expected time, Blender's autosave meanwhile, Cancel). Screenshots of the sidebar at its default width
 and of the whole window go to ``--out``. The inputs are made from the extension's own embedded
 takes: nothing else is needed. From the repository (``BLENDER_USER_RESOURCES`` set to a scratch
 folder keeps your own preferences apart; in a chroot give the paths as it sees them)::
@@ -52,9 +52,6 @@ PAGE_OVERLAP = 40
 BAKE_FRAMES = 10_000
 #: How long the recorded take of the first run lasts, s.
 FIRST_TAKE_S = 3.0
-#: How long to wait for Train Default Model's networks to start their epochs, s (Debian's
-#: Blender with the reference BLAS reads the 89 takes in minutes).
-EPOCH_WAIT_S = 900
 #: Blender's shortest autosave interval, min, and how long past it to wait for the file, s.
 AUTOSAVE_MINUTES = 1
 AUTOSAVE_WAIT_S = 150
@@ -649,27 +646,51 @@ def autosave_files():
     return {path: os.path.getmtime(path) for path in paths}
 
 
-def training_checks(checks, runtime, args):
-    """A short lle from the Model panel; Train Default Model: its expected time (the dialog),
-    its progress per epoch, Blender's autosave while it trains, Cancel."""
+def train_from_panel(checks, runtime, args, method, params):
+    """Train ``method`` from the Model panel (its fields set to ``params``) on 4 short embedded
+    takes; yields until it ends, with a screenshot of its progress once it names an epoch (a
+    ``guided``) -> the job."""
     model = settings().model
     takes = args.out / "training-takes"
     shutil.rmtree(takes, ignore_errors=True)
     takes.mkdir(parents=True)
-    core = module("mocap_core")
-    for path in sorted(core.default_takes(), key=lambda p: p.stat().st_size)[:4]:
+    for path in sorted(module("mocap_core").default_takes(), key=lambda p: p.stat().st_size)[:4]:
         shutil.copy(path, takes / path.name)
-    model.train_input, model.method, model.show_training = str(takes), 'lle', True
+    model.train_input, model.method, model.show_training = str(takes), method, True
+    fields = getattr(model.train_params, method)
+    for name, value in params.items():
+        setattr(fields, name, value)
     started = time.monotonic()
-    result = run("train_model", filepath=str(args.out / "lle.npz"))
+    output = args.out / f"{method}.npz"
+    output.unlink(missing_ok=True)
+    result = run("train_model", filepath=str(output))
     job = runtime.state.training
-    checks.check("train lle: starts in the background", result == {'FINISHED'} and job)
-    yield from wait_for(lambda: runtime.state.training is None, 600)
-    checks.figures["train_lle_4_takes_s"] = round(time.monotonic() - started, 1)
-    checks.check("train lle: the model is written and loaded",
-                 model.filepath == str(args.out / "lle.npz") and job.process.returncode == 0
-                 and runtime.state.model_status.startswith("lle model"),
+    checks.check(f"train {method}: starts in the background, polled by a timer",
+                 result == {'FINISHED'} and job is not None)
+    epochs = []
+    while runtime.state.training is not None and time.monotonic() - started < 900:
+        if "epoch" in runtime.state.model_status and not epochs:
+            epochs.append(runtime.state.model_status)
+            yield from sidebar_pages(checks, f"train-{method}-progress")
+        yield 0.2
+    checks.figures[f"train_{method}_4_takes_s"] = round(time.monotonic() - started, 1)
+    checks.check(f"train {method}: the model is written and loaded",
+                 model.filepath == str(output) and job.process.returncode == 0
+                 and runtime.state.model_status.startswith(f"{method} model"),
                  runtime.state.model_status)
+    return job, epochs
+
+
+def training_checks(checks, runtime, args):
+    """Training from the Model panel: a short lle; a small guided (its progress per epoch and
+    its elapsed time); Train Default Model: its expected time (the dialog), Blender's autosave
+    while it trains, Cancel."""
+    yield from train_from_panel(checks, runtime, args, 'lle', {})
+    job, epochs = yield from train_from_panel(
+        checks, runtime, args, 'guided', {"members": 1, "hidden": 32, "epochs": 3})
+    checks.check("the training's progress names its epochs and its elapsed time",
+                 bool(epochs) and job.elapsed_s > 0, epochs[0] if epochs else "no epoch seen")
+    model = settings().model
     model.filepath = ""  # back to the pretrained model
     prefs = bpy.context.preferences.filepaths
     prefs.use_auto_save_temporary_files, prefs.auto_save_time = True, AUTOSAVE_MINUTES
@@ -693,20 +714,17 @@ def training_checks(checks, runtime, args):
                  result == {'RUNNING_MODAL'} and estimate is not None and job is not None,
                  f"{result}, about {estimate:.0f} s here" if estimate else result)
     started = time.monotonic()
-    yield from wait_for(lambda: job.finished or "epoch" in runtime.state.model_status,
-                        EPOCH_WAIT_S, step=1.0)
-    checks.figures["train_default_to_first_epoch_s"] = round(time.monotonic() - started)
-    checks.check("the training's progress names its epochs and its elapsed time",
-                 "epoch" in runtime.state.model_status and job.elapsed_s > 0,
-                 runtime.state.model_status)
+    yield 3.0
     yield from sidebar_pages(checks, "train-default-progress")
-    yield from wait_for(lambda: set(autosave_files()) - set(before) or any(
+    yield from wait_for(lambda: job.finished or set(autosave_files()) - set(before) or any(
         autosave_files().get(path, 0) > stamp for path, stamp in before.items()),
-        max(0.0, AUTOSAVE_WAIT_S - (time.monotonic() - started)), step=1.0)
+        AUTOSAVE_WAIT_S, step=1.0)
     after = autosave_files()
     saved = [path for path, stamp in after.items() if before.get(path, 0) < stamp]
-    checks.check("Blender autosaves while a training runs", bool(saved) and job.stage != "done",
-                 saved[0] if saved else f"no autosave file in {sorted(after)}")
+    checks.figures["autosave_after_s"] = round(time.monotonic() - started)
+    checks.check("Blender autosaves while a training runs", bool(saved) and not job.finished,
+                 f"{saved[0]} while {runtime.state.model_status}" if saved
+                 else f"no autosave file in {sorted(after)}")
     checks.check("Cancel Training", run("train_cancel") == {'FINISHED'})
     yield 1.0
     checks.check("the cancelled child is gone and the add-on says so",
