@@ -159,7 +159,8 @@ def parse_args(argv):
     parser.add_argument("--no-model", action="store_true",
                         help="no pretrained model in the package (tests)")
     parser.add_argument("--model-file", type=Path, default=None,
-                        help="bundle this model file instead of training the default one")
+                        help="bundle this model file instead of training the default one (with "
+                             "what a build recorded of it, FILE.json beside it, if it is its)")
     parser.add_argument("--retrain", action="store_true",
                         help="train the default model even if the cache holds it")
     parser.add_argument("--no-wheel-check", action="store_true",
@@ -461,10 +462,16 @@ def model_for_package(args):
         from mocap_core import load_model
 
         data = args.model_file.read_bytes()
+        digest = hashlib.sha256(data).hexdigest()
+        recorded = args.model_file.with_suffix(".json")  # what a build recorded of it
+        if recorded.is_file():
+            info = json.loads(recorded.read_text(encoding="utf-8"))
+            if info.get("sha256") == digest:
+                return args.model_file, info
         package = load_model(args.model_file)
         return args.model_file, {"format": "mocap-default-model-info", "version": 1,
                                  "method": package.method, "bytes": len(data),
-                                 "sha256": hashlib.sha256(data).hexdigest()}
+                                 "sha256": digest}
     return default_model(args.retrain)
 
 
