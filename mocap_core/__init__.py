@@ -4,29 +4,42 @@ Pure Python (numpy, scipy, scikit-learn); never imports ``bpy``. See ``docs/arch
 
 The public API (what scripts and the Blender add-on use; everything else is internal):
 
-- motion data: :func:`read_bvh`, :func:`write_bvh`, :class:`Motion`, :class:`Skeleton`;
-- sensors: :class:`SensorLayout`, :func:`simulate_readings`, :func:`simulation_named` (the
-  simulations: ``ideal``, ``randomized``, ``other``), :func:`read_sensor_csv`,
-  :func:`write_sensor_csv`;
-- databases: :class:`Database`, :func:`build_database`, :func:`load_database`,
-  :func:`read_take`, :func:`default_takes` (the embedded CMU takes);
-- methods and models: :data:`METHODS`, :data:`DEFAULT_METHOD`, :func:`create_model`,
-  :func:`fit_package`, :class:`ModelPackage`, :func:`save_model`, :func:`load_model`;
-- evaluation: :func:`load_split`, :func:`split_take_paths`, :func:`load_test_takes`,
-  :func:`simulation_seeds`, :func:`evaluate_packages`, :func:`format_comparison`,
-  :func:`markdown_table`;
-- errors: :class:`MocapError` (every error of bad input is one);
-- retargeting onto a rig: :class:`BoneMap`, :class:`RigRest`, :class:`Retargeter`,
-  :func:`armature_bones`, :func:`resample_keys` (keys on whole scene frames);
-- the live path: :class:`LiveSession`, :class:`TakeRecorder`, :class:`BackgroundSource`,
-  :class:`LiveStats`, :class:`PoseSynthesis`, :class:`TakeSynthesis` (a take on a thread);
-- devices and mounts: the sources (:class:`WiiSource`, :class:`ReplaySource`,
-  :class:`SimulatedSource`), :class:`SensorAssignment`, :class:`RemoteScan`,
-  :class:`Mounts`, :class:`Mounting`, :func:`take_mounts`, :func:`apply_mounts`;
-- calibration and training as a host runs them: :class:`CalibrationRun` (the guided routine,
-  polled), :class:`TrainingJob` (a child process, its progress per take, stage and epoch),
-  :func:`form_params`, :func:`speed_probe` and :func:`expected_seconds` (how long a training
-  takes here).
+- motion data: :func:`read_bvh`, :func:`write_bvh`, :class:`Motion`, :class:`Skeleton`,
+  :func:`make_continuous` (a quaternion track kept in one hemisphere);
+- sensors: :class:`SensorLayout`, :class:`SensorSpec`, :func:`turned_about_limbs`,
+  :func:`simulate_readings`, :func:`simulation_named` (the simulations: ``ideal``,
+  ``randomized``, ``other``; :data:`TRAINING_SIMULATIONS`, :class:`Ranges` of ``randomized``),
+  :func:`read_sensor_csv`, :func:`write_sensor_csv`, :class:`ReplaySource`;
+- calibration and mounts: :func:`routine_motion`, :func:`calibrate`, :func:`apply_mounts`,
+  :func:`take_mounts`;
+- databases: :class:`Database`, :func:`build_database` (:data:`DEFAULT_COPIES`),
+  :func:`load_database`, :func:`read_take`, :func:`default_takes` and :func:`cmu_index` (the
+  embedded CMU takes);
+- methods and models: :data:`METHODS`, :data:`DEFAULT_METHOD`, :data:`MEAN_METHOD`,
+  :func:`create_model`, :func:`method_of`, :func:`fit_package`, :class:`ModelPackage`,
+  :func:`save_model`, :func:`load_model`; the neighbour indexes :class:`NeighbourIndex`,
+  :class:`ListIndex`;
+- evaluation: :func:`load_split`, :data:`SPLITS_PATH`, :func:`split_take_paths`,
+  :func:`load_test_takes`, :class:`TestTake` (held-out takes are read through a layout moved
+  :data:`PERTURB_OFFSET_M`, turned :data:`PERTURB_ANGLE_DEG`), :func:`simulation_seeds`,
+  :func:`evaluate_packages`, the metrics (:func:`joint_angle_error`, :func:`body_angle_error`,
+  :func:`root_column`, :func:`pose_positions`, :func:`third_difference_norms`), reports
+  (:func:`format_comparison`, :func:`markdown_table`, :data:`FIELD_COLUMNS`,
+  :func:`markdown_action_table`), :func:`realistic_frames` (benchmark input);
+- files and runs: :func:`check_outputs` (an output's guard), :func:`replacing`,
+  :func:`write_text`, :func:`read_text`, :func:`parse_json`, :func:`map_in_order` (work over
+  takes in processes or a cluster);
+- errors: :class:`MocapError` (every error of bad input is one) and :func:`guarded` (a
+  script's main under the command line's one-line error policy);
+- the add-on's shell (none of it needs Blender): retargeting onto a rig (:class:`BoneMap`,
+  :class:`RigRest`, :class:`Retargeter`, :func:`armature_bones`, :func:`resample_keys`: keys
+  on whole scene frames), the live path (:class:`LiveSession`, :class:`TakeRecorder`,
+  :class:`BackgroundSource`, :class:`LiveStats`, :class:`PoseSynthesis`, :class:`TakeSynthesis`:
+  a take in a child process), the sources and the scan (:class:`WiiSource`,
+  :class:`SimulatedSource`, :class:`SensorAssignment`, :class:`RemoteScan`), :class:`Mounting`,
+  calibration and training as a host runs them (:class:`CalibrationRun`, :class:`TrainingJob`:
+  its progress per take, stage and epoch; :func:`form_params`, :func:`speed_probe` and
+  :func:`expected_seconds`: how long a training takes here).
 
 Importing the package imports nothing (each name is loaded on first use), and every name above
 needs numpy only to import, so ``import mocap_core`` stays light inside Blender.
@@ -39,50 +52,63 @@ __version__ = "0.1.0"
 #: Public name -> the module (relative to this package) that defines it.
 _EXPORTS = {
     "read_bvh": ".bvh", "write_bvh": ".bvh",
-    "Motion": ".motion", "Skeleton": ".skeleton",
-    "SensorLayout": ".sensing.layout", "simulate_readings": ".sensing.ideal",
-    "simulation_named": ".sensing.catalogue",
+    "Motion": ".motion", "Skeleton": ".skeleton", "make_continuous": ".quat",
+    "SensorLayout": ".sensing.layout", "SensorSpec": ".sensing.layout",
+    "turned_about_limbs": ".sensing.layout",
+    "simulate_readings": ".sensing.ideal",
+    "simulation_named": ".sensing.catalogue", "TRAINING_SIMULATIONS": ".sensing.catalogue",
+    "Ranges": ".sensing.randomized",
     "read_sensor_csv": ".sensorfile", "write_sensor_csv": ".sensorfile",
+    "ReplaySource": ".devices.sources",
+    "routine_motion": ".calibration.routine", "calibrate": ".calibration.solver",
+    "apply_mounts": ".mounts", "take_mounts": ".mounts",
     "Database": ".database", "load_database": ".database",
-    "build_database": ".build", "read_take": ".build",
-    "default_takes": ".data",
+    "build_database": ".build", "read_take": ".build", "DEFAULT_COPIES": ".copies",
+    "default_takes": ".data", "cmu_index": ".data",
     "METHODS": ".methods.registry", "DEFAULT_METHOD": ".methods.registry",
-    "create_model": ".methods.registry",
+    "MEAN_METHOD": ".methods.registry", "create_model": ".methods.registry",
+    "method_of": ".methods.registry",
+    "NeighbourIndex": ".methods.neighbours", "ListIndex": ".methods.neighbours",
     "fit_package": ".training.fit",
     "ModelPackage": ".modelfile", "save_model": ".modelfile", "load_model": ".modelfile",
     "load_split": ".evaluation.takes", "split_take_paths": ".evaluation.takes",
-    "load_test_takes": ".evaluation.takes",
+    "load_test_takes": ".evaluation.takes", "TestTake": ".evaluation.takes",
+    "SPLITS_PATH": ".evaluation.takes", "PERTURB_OFFSET_M": ".evaluation.takes",
+    "PERTURB_ANGLE_DEG": ".evaluation.takes",
     "evaluate_packages": ".evaluation.runner", "simulation_seeds": ".evaluation.runner",
+    "joint_angle_error": ".evaluation.metrics", "body_angle_error": ".evaluation.metrics",
+    "root_column": ".evaluation.metrics", "pose_positions": ".evaluation.metrics",
+    "third_difference_norms": ".evaluation.metrics",
     "format_comparison": ".evaluation.reports", "markdown_table": ".evaluation.reports",
+    "FIELD_COLUMNS": ".evaluation.reports", "markdown_action_table": ".evaluation.reports",
+    "realistic_frames": ".evaluation.bench",
+    "check_outputs": ".commands.arguments",
+    "replacing": ".fileio", "write_text": ".fileio", "read_text": ".fileio",
+    "parse_json": ".fileio",
+    "map_in_order": ".parallel",
     "MocapError": ".errors", "guarded": ".errors",
-    "write_text": ".fileio", "replacing": ".fileio",
-    # the add-on's shell: retargeting, the live path, devices, mounts, the bake's synthesis
+    # the add-on's shell: retargeting, the live path, devices, mounts, calibration and
+    # training as a host runs them
     "BoneMap": ".retarget", "BoneMapError": ".retarget", "RigRest": ".retarget",
     "Retargeter": ".retarget", "armature_bones": ".retarget", "core_to_blender": ".retarget",
-    "resample_keys": ".retarget", "Keys": ".retarget",
-    "LiveSession": ".live.session", "LiveEnded": ".live.session", "EndedRun": ".live.session",
-    "LiveStats": ".live.stats", "TakeRecorder": ".live.recorder",
-    "RecordedTake": ".live.recorder", "BackgroundSource": ".live.background",
-    "PoseSynthesis": ".host_synthesis", "synthesis_of": ".host_synthesis",
-    "TakeSynthesis": ".host_synthesis",
+    "resample_keys": ".retarget", "Keys": ".retarget", "LiveSession": ".live.session",
+    "LiveEnded": ".live.session", "EndedRun": ".live.session", "LiveStats": ".live.stats",
+    "TakeRecorder": ".live.recorder", "RecordedTake": ".live.recorder",
+    "BackgroundSource": ".live.background", "PoseSynthesis": ".host_synthesis",
+    "synthesis_of": ".host_synthesis", "TakeSynthesis": ".host_synthesis",
     "SensorSource": ".devices.sources", "SensorStatus": ".devices.sources",
-    "WiiSource": ".devices.sources", "ReplaySource": ".devices.sources",
-    "SimulatedSource": ".devices.sources",
+    "WiiSource": ".devices.sources", "SimulatedSource": ".devices.sources",
     "SensorAssignment": ".devices.assignment", "AssignmentEntry": ".devices.assignment",
     "RemoteScan": ".devices.scan", "ScannedRemote": ".devices.scan",
-    "scanned_remotes": ".devices.scan", "live_remotes": ".devices.scan",
-    "Mount": ".mounts", "Mounts": ".mounts", "Mounting": ".mounts",
-    "NO_MOUNTING": ".mounts", "take_mounts": ".mounts", "mounts_path": ".mounts",
-    "apply_mounts": ".mounts",
-    "cmu_index": ".data",
-    "calibrate": ".calibration.solver", "guided_steps": ".calibration.routine",
+    "scanned_remotes": ".devices.scan", "live_remotes": ".devices.scan", "Mount": ".mounts",
+    "Mounts": ".mounts", "Mounting": ".mounts", "NO_MOUNTING": ".mounts",
+    "mounts_path": ".mounts", "guided_steps": ".calibration.routine",
     "step_at": ".calibration.routine", "guided_routine": ".calibration.routine",
-    "routine_motion": ".calibration.routine", "strapping_words": ".calibration.wording",
-    "turned_about_limbs": ".sensing.layout",
-    "CalibrationRun": ".calibration.run", "step_text": ".calibration.run",
-    "TrainingJob": ".training.progress", "stage_shares": ".training.progress",
-    "none_toggle": ".training.options", "form_params": ".training.options",
-    "speed_probe": ".training.estimate", "expected_seconds": ".training.estimate",
+    "strapping_words": ".calibration.wording", "CalibrationRun": ".calibration.run",
+    "step_text": ".calibration.run", "TrainingJob": ".training.progress",
+    "stage_shares": ".training.progress", "none_toggle": ".training.options",
+    "form_params": ".training.options", "speed_probe": ".training.estimate",
+    "expected_seconds": ".training.estimate",
 }  # fmt: skip
 
 __all__ = sorted(_EXPORTS)

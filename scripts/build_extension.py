@@ -356,7 +356,7 @@ TRAINING_MODULES = textwrap.dedent('''
 ''')
 #: The smallest networks of the default method for :data:`TRAINING_MODULES` (any method's
 #: parameters it does not have are left out).
-TINY_TRAINING = {"members": 1, "hidden": 4, "epochs": 1, "batch": 32, "augment": 1}
+TINY_TRAINING = {"members": 1, "hidden": 4, "epochs": 1, "batch": 32}
 
 
 def model_inputs():

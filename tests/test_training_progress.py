@@ -21,7 +21,7 @@ from mocap_core.progress import Progress, fit_step, progress_for, reporting_fit
 from mocap_core.training.job import STAGES, TrainingSpec, train
 
 #: guided with the smallest networks that still train two stages of several members.
-TINY_GUIDED = {"members": 2, "hidden": 8, "epochs": 3, "batch": 32, "augment": 0}
+TINY_GUIDED = {"members": 2, "hidden": 8, "epochs": 3, "batch": 32}
 #: guided parameters whose networks train for minutes: a cancel reaches them mid-fit.
 LONG_FIT = {"members": 1, "epochs": 1000}
 
