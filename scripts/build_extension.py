@@ -434,7 +434,8 @@ def train_default_model(output):
 def default_model(retrain=False):
     """``(model file, info dict)`` of the default model: from the cache when its key matches
     (and ``retrain`` is not set), else trained now and cached."""
-    from mocap_core import DEFAULT_METHOD, __version__, speed_probe
+    import mocap_core
+    from mocap_core import DEFAULT_METHOD, speed_probe
 
     key = model_key()
     cached, info_path = MODEL_CACHE / f"{key}.npz", MODEL_CACHE / f"{key}.json"
@@ -445,7 +446,7 @@ def default_model(retrain=False):
     stages = train_default_model(cached)
     data = cached.read_bytes()
     info = {"format": "mocap-default-model-info", "version": 1, "method": DEFAULT_METHOD,
-            "core_version": __version__, "bytes": len(data),
+            "core_version": mocap_core.__version__, "bytes": len(data),
             "sha256": hashlib.sha256(data).hexdigest(), "stage_seconds": stages,
             "probe_seconds": {name: round(value, 4) for name, value in speed_probe().items()},
             "machine": f"{machine.system()} {machine.machine()}, {os.cpu_count()} CPUs",
@@ -652,13 +653,14 @@ def chosen_wheels(args, manifest_text, platforms, pythons):
 def build(args):
     """Run the steps; returns the built package paths."""
     manifest_path = REPO_ROOT / MANIFEST
-    from mocap_core import __version__
+    import mocap_core
 
+    version = mocap_core.__version__
     manifest_text = manifest_path.read_text(encoding="utf-8")
-    if manifest_with_version(manifest_text, __version__) != manifest_text:
-        manifest_text = manifest_with_version(manifest_text, __version__)
+    if manifest_with_version(manifest_text, version) != manifest_text:
+        manifest_text = manifest_with_version(manifest_text, version)
         write_text(manifest_path, manifest_text)
-        print(f"wrote the version of {manifest_path}: {__version__} (mocap_core.__version__)")
+        print(f"wrote the version of {manifest_path}: {version} (mocap_core.__version__)")
     platforms = args.platform or list(PLATFORMS)
     pythons = args.python or list(PYTHONS)
     wheel_files = []

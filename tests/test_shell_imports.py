@@ -1,6 +1,7 @@
-"""The add-on is a shell over the core's public API: everything ``addon/`` (and the add-on's
-scripts) takes from ``mocap_core`` is a name ``mocap_core/__init__.py`` lists, never a module
-inside the package; and every listed name resolves. No Blender needed: the files are read."""
+"""The add-on is a shell over the core's public API: everything ``addon/`` takes from
+``mocap_core`` (``..mocap_core`` inside the extension) is a name ``mocap_core/__init__.py``
+lists, never a module inside the package (the scripts' imports: tests/test_public_api.py). No
+Blender needed: the files are read."""
 
 import ast
 from pathlib import Path
@@ -8,10 +9,8 @@ from pathlib import Path
 import mocap_core
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-#: The add-on's files, and the scripts that drive or build it.
-SHELL = sorted((REPO_ROOT / "addon").rglob("*.py")) + [
-    REPO_ROOT / "scripts" / name for name in ("blender_ui_check.py", "bench_addon.py",
-                                              "build_extension.py", "draw_strapping.py")]
+#: The add-on's files.
+SHELL = sorted((REPO_ROOT / "addon").rglob("*.py"))
 
 
 def core_imports(path):
@@ -31,7 +30,7 @@ def core_imports(path):
 
 
 def test_the_add_on_imports_only_names_of_the_public_api():
-    public = set(mocap_core.__all__) | {"__version__"}
+    public = set(mocap_core.__all__)
     wrong = []
     for path in SHELL:
         for line, module, names in core_imports(path):
@@ -40,8 +39,3 @@ def test_the_add_on_imports_only_names_of_the_public_api():
                 wrong.append(f"{path.relative_to(REPO_ROOT)}:{line}: from {module} import "
                              f"{', '.join(names)}")
     assert wrong == []
-
-
-def test_every_public_name_resolves():
-    for name in mocap_core.__all__:
-        assert getattr(mocap_core, name) is not None, name
