@@ -142,20 +142,38 @@ class ChildProcess:
 
 def child_environment():
     """The parent's environment with ``PYTHONPATH``: this package's folder, then the parent's
-    ``sys.path`` (its bundled wheels: the child imports what the parent would); and
-    ``LOKY_MAX_CPU_COUNT`` (the CPUs this process may use, unless set), without which joblib
-    looks for the physical cores with a tool a Blender build may lack and prints "Could not
-    find the number of physical cores" with a partial traceback."""
+    ``sys.path`` (its bundled wheels: the child imports what the parent would); and, unless set,
+    ``OMP_NUM_THREADS``: the physical cores this process may use, the threads scikit-learn
+    would choose, found here (:func:`physical_cores`) because scikit-learn's own search runs
+    ``lscpu``, which a Blender's system may lack (Debian's chroot: "Could not find the number of
+    physical cores" with a partial traceback in Blender's console)."""
     paths = [str(Path(__file__).resolve().parents[1])] + [path for path in sys.path if path]
-    return {"LOKY_MAX_CPU_COUNT": str(usable_cpus()), **os.environ,
-            "PYTHONPATH": os.pathsep.join(dict.fromkeys(paths)), "PYTHONIOENCODING": "utf-8"}
+    environment = {**os.environ, "PYTHONPATH": os.pathsep.join(dict.fromkeys(paths)),
+                   "PYTHONIOENCODING": "utf-8"}
+    cores = physical_cores()
+    if cores and "OMP_NUM_THREADS" not in environment:
+        environment["OMP_NUM_THREADS"] = str(cores)
+    return environment
 
 
-def usable_cpus():
-    """The CPUs this process may run on (its affinity where the system tells it)."""
-    if hasattr(os, "sched_getaffinity"):
-        return len(os.sched_getaffinity(0))
-    return os.cpu_count() or 1
+def physical_cores(cpuinfo="/proc/cpuinfo"):
+    """The physical cores of the CPUs this process may run on: the distinct ``(physical id,
+    core id)`` of those processors in Linux's ``cpuinfo``; None where it says no such thing (not
+    Linux, a virtual machine that leaves the ids out)."""
+    try:
+        text = Path(cpuinfo).read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return None
+    usable = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
+    cores = set()
+    for block in text.split("\n\n"):
+        fields = dict(line.split(":", 1) for line in block.splitlines() if ":" in line)
+        fields = {key.strip(): value.strip() for key, value in fields.items()}
+        if not {"processor", "physical id", "core id"} <= set(fields):
+            continue
+        if usable is None or int(fields["processor"]) in usable:
+            cores.add((fields["physical id"], fields["core id"]))
+    return len(cores) or None
 
 
 def _close_quietly(stream):

@@ -681,10 +681,38 @@ def train_from_panel(checks, runtime, args, method, params):
     return job, epochs
 
 
+class Tee:
+    """Stands in for ``sys.stderr``: writes go on to it and are kept (the training children's
+    text comes this way to Blender's console)."""
+
+    def __init__(self, stream):
+        self.stream, self.lines = stream, []
+
+    def write(self, text):
+        self.lines.append(text)
+        return self.stream.write(text)
+
+    def flush(self):
+        self.stream.flush()
+
+
 def training_checks(checks, runtime, args):
     """Training from the Model panel: a short lle; a small guided (its progress per epoch and
-    its elapsed time); Train Default Model: its expected time (the dialog), Blender's autosave
-    while it trains, Cancel."""
+    its elapsed time), neither writing a traceback or joblib's cores warning to the console;
+    Train Default Model: its expected time (the dialog), Blender's autosave while it trains,
+    Cancel."""
+    console, sys.stderr = sys.stderr, Tee(sys.stderr)
+    try:
+        yield from trainings(checks, runtime, args)
+    finally:
+        written, sys.stderr = "".join(sys.stderr.lines), console
+    checks.check("the trainings and the cancel write no traceback and no cores warning to the "
+                 "console", "Traceback" not in written and "physical cores" not in written
+                 and "Signal" not in written, written.strip()[-300:] or "nothing")
+
+
+def trainings(checks, runtime, args):
+    """The trainings of :func:`training_checks`."""
     yield from train_from_panel(checks, runtime, args, 'lle', {})
     job, epochs = yield from train_from_panel(
         checks, runtime, args, 'guided', {"members": 1, "hidden": 32, "epochs": 3})

@@ -195,3 +195,18 @@ def test_the_expected_time_scales_each_stage_by_its_probe():
     stages = {"reading data": 100.0, "fitting the model": 50.0, "saving": 1.0}
     assert expected_seconds(stages, there, here) == pytest.approx(300.0 + 50.0 + 1.0)
     assert stage_shares(None) == {"reading data": 0.3, "fitting the model": 0.7}
+
+
+def test_the_childs_openmp_threads_are_the_physical_cores_found_without_lscpu(tmp_path):
+    from mocap_core.child_process import child_environment, physical_cores
+
+    smt = tmp_path / "cpuinfo"
+    smt.write_text("".join(f"processor\t: {cpu}\nphysical id\t: 0\ncore id\t\t: {cpu // 2}\n\n"
+                           for cpu in range(4)))
+    assert physical_cores(smt) in (1, 2)  # two cores of two threads (this process's affinity)
+    bare = tmp_path / "bare"
+    bare.write_text("processor\t: 0\nmodel name\t: a virtual CPU\n\n")
+    assert physical_cores(bare) is None and physical_cores(tmp_path / "none") is None
+    environment = child_environment()
+    assert environment.get("OMP_NUM_THREADS") == os.environ.get(
+        "OMP_NUM_THREADS", str(physical_cores()) if physical_cores() else None)
