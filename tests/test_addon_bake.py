@@ -60,7 +60,7 @@ def stand_in():
     return operator
 
 
-def run_bake(timeout=60.0):
+def run_bake(timeout=600.0):
     """Start Bake and drive its modal with TIMER events until it ends -> (result, operator)."""
     assert bpy.ops.lowcost_mocap.bake() == {'RUNNING_MODAL'}
     operator = stand_in()

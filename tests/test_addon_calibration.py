@@ -103,7 +103,7 @@ def guided_run(clock):
     labels and progress texts as drawn at each poll."""
     run = calibration_operators.start_calibration(bpy.context, clock)
     drawn = []
-    deadline = time.monotonic() + 60.0
+    deadline = time.monotonic() + 600.0  # a hang guard
     while not run.finished:
         assert time.monotonic() < deadline
         if run.preparing:

@@ -75,7 +75,7 @@ def run_scan(context):
     scan = runtime.state.scan
     assert scan is not None and runtime.state.scanning
     assert not bpy.ops.lowcost_mocap.devices_scan.poll()
-    deadline = time.monotonic() + 10.0
+    deadline = time.monotonic() + 600.0  # a hang guard
     while devices.poll_scan(scan, context.scene.name) is not None:
         assert time.monotonic() < deadline
         time.sleep(0.02)

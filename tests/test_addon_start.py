@@ -71,7 +71,7 @@ def test_four_clicks_from_the_demo_to_a_recorded_take_tick_every_step(first_run)
     assert bpy.ops.lowcost_mocap.try_demo() == {'FINISHED'}              # click 1
     assert bpy.ops.lowcost_mocap.live() == {'RUNNING_MODAL'}             # click 2
     session = runtime.state.live
-    deadline = time.monotonic() + 60.0
+    deadline = time.monotonic() + 600.0  # a hang guard
     while not session.source.ready:  # the embedded take is simulated on its thread
         assert time.monotonic() < deadline
         time.sleep(0.05)

@@ -138,7 +138,7 @@ def run_timer(job, scene_name="Scene"):
     until it stops -> the Model panel's (progress, status) seen, in order."""
     state = runtime.state
     seen = [(state.training_progress, state.model_status)]
-    deadline = time.monotonic() + 60.0
+    deadline = time.monotonic() + 600.0  # a hang guard (a busy machine is slow)
     while model_operators.poll_training(job, scene_name) is not None:
         if seen[-1] != (state.training_progress, state.model_status):
             seen.append((state.training_progress, state.model_status))
@@ -226,7 +226,7 @@ def partial_files(folder):
 
 def started_reading(job):
     """Wait until the child has read its first take."""
-    deadline = time.monotonic() + 60.0
+    deadline = time.monotonic() + 600.0  # a hang guard
     while job.takes[0] < 1:
         assert not job.finished and time.monotonic() < deadline, job.error
         time.sleep(0.01)

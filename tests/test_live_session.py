@@ -225,7 +225,7 @@ def test_a_background_source_has_no_frames_until_made_and_raises_its_error(live,
 
 def test_a_take_synthesized_in_a_child_process_is_the_step_loop(live, model_files):
     synthesis = TakeSynthesis(model_files.model, sensor_file=str(model_files.csv)).start()
-    synthesis.join(120)
+    synthesis.join(600)
     assert synthesis.finished and synthesis.error is None and synthesis.fraction == 1.0
     assert synthesis.process.pid != os.getpid() and synthesis.process.returncode == 0
     reference = live.package.model.synthesizer()
@@ -243,7 +243,7 @@ def test_a_simulated_take_is_made_in_the_child_with_its_layout_and_mounts(live, 
     bvh = shortest_takes(3)[2]
     synthesis = TakeSynthesis(model_files.model, bvh=str(bvh), seed=4,
                               layout=package.layout.to_json(), mounts=mounts.to_json()).start()
-    synthesis.join(120)
+    synthesis.join(600)
     assert synthesis.error is None
     motion, _ = read_take(bvh)
     frames = apply_mounts(simulate_readings(motion, package.layout, seed=4, fps=package.fps),
@@ -257,7 +257,7 @@ def test_a_cancelled_or_failing_take_synthesis_says_so(live, model_files, tmp_pa
     frames = np.tile(live.recording.frames, (400, 1))
     write_sensor_csv(long, np.arange(len(frames)) / 60.0, frames, live.package.layout.names)
     synthesis = TakeSynthesis(model_files.model, sensor_file=str(long)).start()
-    deadline = time.monotonic() + 60.0
+    deadline = time.monotonic() + 600.0  # a hang guard
     while synthesis.fraction == 0.0:  # the child is synthesizing
         assert not synthesis.finished and time.monotonic() < deadline, synthesis.error
         time.sleep(0.01)

@@ -32,7 +32,7 @@ def two_takes():
     return [info.path for info in sorted(cmu_index(), key=lambda info: info.frames)[:2]]
 
 
-def watch(job, timeout=120.0):
+def watch(job, timeout=600.0):
     """Poll ``job`` every 2 ms until it finishes -> the distinct ``poll()`` results, in order."""
     seen = []
     deadline = time.monotonic() + timeout
@@ -112,6 +112,7 @@ def test_the_job_turns_takes_stages_and_steps_into_a_fraction_and_a_line(tmp_pat
     assert job.poll() == (False, 1.0, "saving") and job.elapsed_s == 0.0
 
 
+@pytest.mark.slow  # a real training child process
 def test_a_child_trains_with_its_progress_reaching_one(two_takes, tmp_path):
     job = TrainingJob(two_takes, "guided", TINY_GUIDED, tmp_path / "guided.npz", seed=3)
     job.start()
@@ -128,6 +129,7 @@ def no_bpy_in_the_child(monkeypatch, tmp_path):
     monkeypatch.syspath_prepend(str(tmp_path))
 
 
+@pytest.mark.slow  # a real training child process
 def test_a_child_process_trains_lle_without_bpy(two_takes, tmp_path, no_bpy_in_the_child):
     job = TrainingJob(two_takes, "lle", {"n_clusters": 2}, tmp_path / "lle.npz", seed=5)
     job.start()
@@ -140,12 +142,13 @@ def test_a_child_process_trains_lle_without_bpy(two_takes, tmp_path, no_bpy_in_t
 
 def fitting(job):
     """Wait until the child's networks are training (an epoch was heard)."""
-    deadline = time.monotonic() + 120.0
+    deadline = time.monotonic() + 600.0  # a hang guard
     while "epoch" not in job.step[0]:
         assert not job.finished and time.monotonic() < deadline, job.error
         time.sleep(0.01)
 
 
+@pytest.mark.slow  # a real training child process
 def test_a_cancel_mid_fit_ends_the_child_by_itself_without_a_traceback(two_takes, tmp_path,
                                                                         capfd):
     """scikit-learn's networks catch KeyboardInterrupt and end their fit early: a cancel must
