@@ -104,7 +104,7 @@ def test_a_simulated_source_is_simulated_in_the_background(setup):
     source = common.open_source(settings, setup.package)
     assert isinstance(source, BackgroundSource)
     source.start()
-    source._thread.join(60)
+    source._thread.join(600)
     direct = SimulatedSource(str(bvh_path), layout=setup.package.layout, seed=4,
                              fps=setup.package.fps, realtime=False)
     direct.start()

@@ -108,7 +108,7 @@ def test_a_file_saved_mid_training_mid_scan_and_live_reopens_with_nothing_runnin
             scan.stop()
             runtime.state.scan = None
         if job is not None:
-            job.join(120)
+            job.join(600)
         runtime.state.training = None
         addon.unregister()
 

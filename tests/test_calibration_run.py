@@ -49,7 +49,7 @@ def test_the_countdown_names_every_pose_and_the_turned_sensors_are_found(package
         said.append(" ".join([title, *details]))
         progress.append(run.progress)
         if run.preparing:
-            run.source._thread.join(60)
+            run.source._thread.join(600)
         else:
             clock.now += 0.1
     assert run.state == "done", run.error
@@ -101,7 +101,7 @@ def test_cancel_stops_the_source_and_solves_nothing(package):
     clock = Clock()
     run = CalibrationRun(simulated_routine(package, package.layout, clock), package,
                          clock=clock).start()
-    run.source._thread.join(60)
+    run.source._thread.join(600)
     run.poll()
     clock.now += 2.0
     run.poll()

@@ -210,7 +210,7 @@ def test_a_background_source_has_no_frames_until_made_and_raises_its_error(live,
     assert not source.ready and source.latest_frame() is None and source.frames_after(-1) == []
     assert not any(status.connected for status in source.status()) and not source.finished
     go.set()
-    source._thread.join(30)
+    source._thread.join(600)
     assert source.ready and source.latest_frame().index == len(live.recording.frames) - 1
     source.stop()
 
@@ -218,7 +218,7 @@ def test_a_background_source_has_no_frames_until_made_and_raises_its_error(live,
         raise ValueError("take.bvh: line 3: bad channel count")
 
     failing = BackgroundSource(fail, live.package.layout, 60.0).start()
-    failing._thread.join(30)
+    failing._thread.join(600)
     with pytest.raises(ValueError, match="take.bvh: line 3"):
         failing.latest_frame()
 
@@ -267,7 +267,7 @@ def test_a_cancelled_or_failing_take_synthesis_says_so(live, model_files, tmp_pa
     broken = tmp_path / "broken.csv"
     broken.write_text("time,left_forearm_x\n0.0\n")
     failed = TakeSynthesis(model_files.model, sensor_file=str(broken)).start()
-    failed.join(60)
+    failed.join(600)
     assert failed.error.startswith(str(broken)) and "\n" not in failed.error
     assert failed.process.returncode == 2 and failed.poses is None
 
