@@ -13,8 +13,8 @@ by default).
 
 import numpy as np
 
-from ..mocap_core import (BoneMap, PoseSynthesis, Retargeter, TakeSynthesis, apply_mounts,
-                          read_sensor_csv, resample_keys)
+from ..mocap_core import (BoneMap, Retargeter, TakeSynthesis, apply_mounts, read_sensor_csv,
+                          resample_keys, solve_whole_take)
 from . import keying
 from .rig import retargeter_for, rig_rest
 
@@ -37,18 +37,19 @@ def key_synthesized(obj, retargeter, keys, action_name, active=True):
 
 
 def bake_frames(obj, package, retargeter, times, frames, action_name, start_frame, scene_fps,
-                progress=None, poses=None, active=True):
-    """Synthesize ``frames (n, C)`` g at ``times (n,)`` s and key them onto ``obj`` on whole
-    scene frames from ``start_frame`` (``poses``: their synthesized poses ``(n, 4K)`` when
-    already computed, e.g. by another process; ``progress(fraction)`` after each chunk).
-    Returns the new action."""
+                progress=None, poses=None, active=True, root_positions=None, causal=False,
+                in_place=False):
+    """Solve the take ``frames (n, C)`` g at ``times (n,)`` s (the core's
+    ``solve_whole_take``: ``causal``, ``in_place``, ``progress(fraction)``) and key it onto
+    ``obj`` on whole scene frames from ``start_frame``; ``poses`` (and ``root_positions``):
+    the take's poses ``(n, 4K)`` (and root positions ``(n, 3)`` m) when already solved, e.g. by
+    another process. Returns the new action."""
     times = np.asarray(times, dtype=np.float64)
     if len(times) == 0:
         raise ValueError("the take has no frames")
-    roots = None
     if poses is None:
-        poses, roots = PoseSynthesis(package).run(frames, progress)
-    keys = take_keys(retargeter, times, poses, roots, start_frame, scene_fps)
+        poses, root_positions = solve_whole_take(package, frames, in_place, causal, progress)
+    keys = take_keys(retargeter, times, poses, root_positions, start_frame, scene_fps)
     return key_synthesized(obj, retargeter, keys, action_name, active)
 
 
@@ -63,13 +64,14 @@ def read_take_frames(csv_path, package, mounts=None):
 
 
 def bake_sensor_file(obj, package, bone_map, csv_path, action_name, start_frame, scene_fps,
-                     progress=None, mounts=None, poses=None, active=True):
+                     progress=None, mounts=None, poses=None, active=True, root_positions=None,
+                     causal=False, in_place=False):
     """Read the sensor CSV ``csv_path`` (:func:`read_take_frames`) and bake it onto ``obj``
     (see :func:`bake_frames`). Returns the new action."""
     times, frames = read_take_frames(csv_path, package, mounts)
     retargeter = retargeter_for(obj, package, bone_map)
     return bake_frames(obj, package, retargeter, times, frames, action_name, start_frame,
-                       scene_fps, progress, poses, active)
+                       scene_fps, progress, poses, active, root_positions, causal, in_place)
 
 
 def bake_motion(obj, motion, action_name, start_frame, scene_fps, active=False):

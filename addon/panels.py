@@ -11,8 +11,8 @@ import textwrap
 
 import bpy
 
-from ..mocap_core import (DEFAULT_METHOD, METHODS, SensorLayout, WiiSource, mounts_path,
-                          none_toggle, step_text, strapping_words)
+from ..mocap_core import (DEFAULT_METHOD, METHODS, OFFLINE_SOLVE, ROOT_MOTION, SensorLayout,
+                          WiiSource, mounts_path, none_toggle, step_text, strapping_words)
 from . import keying, runtime
 from .operators.common import (calibrated_rows, missing_model, missing_rig, missing_source,
                                source_key)
@@ -521,6 +521,12 @@ class VIEW3D_PT_mocap_live(MocapPanel, bpy.types.Panel):
                 box.label(text="Preparing the source...", icon='TIME')
             draw_stats(box, session.stats, recording=session.recorder is not None)
             draw_mounting(box, context, session.mounting)
+        if ROOT_MOTION:
+            row = layout.row(align=True)
+            row.prop(context.scene.lowcost_mocap.rig, "in_place")
+            if session is not None:
+                row.operator("lowcost_mocap.live_back_to_origin", text="Back to Origin",
+                             icon='PIVOT_CURSOR')
         draw_path(layout, live, "take_dir")
         recorder = None if session is None else session.recorder
         if recorder is None:
@@ -556,6 +562,9 @@ def draw_stats(layout, stats, recording=False):
     column.label(text=f"Sensor frames: {stats.frames_seen}")
     column.label(text=f"{stats.frames_shown} shown, {stats.frames_skipped} between redraws",
                  icon='BLANK1')
+    if stats.frames_stepped:
+        column.label(text=f"({stats.frames_stepped} of those solved for the root's travel)",
+                     icon='BLANK1')
     if stats.frames_waiting:
         column.label(text=f"{stats.frames_waiting} waiting for every sensor", icon='BLANK1')
     if recording or stats.frames_skipped:
@@ -582,6 +591,12 @@ class VIEW3D_PT_mocap_bake(MocapPanel, bpy.types.Panel):
         layout.prop(bake, "action_name")
         layout.prop(bake, "timing")
         layout.prop(bake, "set_range")
+        if OFFLINE_SOLVE or ROOT_MOTION:
+            row = layout.row(align=True)
+            if OFFLINE_SOLVE:
+                row.prop(bake, "as_live")
+            if ROOT_MOTION:
+                row.prop(context.scene.lowcost_mocap.rig, "in_place")
         run = runtime.state.bake
         if run is None:
             layout.operator("lowcost_mocap.bake", icon='ACTION')

@@ -198,6 +198,11 @@ class MocapRigSettings(bpy.types.PropertyGroup):
                                 description="Show which rig bone each model joint drives")
     preset_path: StringProperty(name="Preset", subtype='FILE_PATH',
                                 description="Bone map preset (.json)")
+    in_place: BoolProperty(
+        name="In Place", default=False,
+        description="Keep the armature over its origin (its height, heading and planted feet "
+                    "still move, as in a treadmill clip); off: it travels through the scene as "
+                    "the performer does. For Live, Record and Bake")
 
 
 class MocapLiveSettings(bpy.types.PropertyGroup):
@@ -236,6 +241,10 @@ class MocapBakeSettings(bpy.types.PropertyGroup):
     ], description="Keys on whole scene frames, at the scene's rate or the take's")
     set_range: BoolProperty(name="Set Frame Range", default=True,
                             description="Set the scene's start and end frames to the take's")
+    as_live: BoolProperty(
+        name="As Live", default=False,
+        description="Solve the take frame by frame exactly as Live shows it; off: solve the "
+                    "whole take at once, looking ahead (steadier), as a recorded take allows")
 
 
 class MocapSettings(bpy.types.PropertyGroup):

@@ -96,6 +96,8 @@ _EXPORTS = {
     "TakeRecorder": ".live.recorder", "RecordedTake": ".live.recorder",
     "BackgroundSource": ".live.background", "PoseSynthesis": ".host_synthesis",
     "synthesis_of": ".host_synthesis", "TakeSynthesis": ".host_synthesis",
+    "solve_whole_take": ".host_synthesis", "ROOT_MOTION": ".host_synthesis",
+    "OFFLINE_SOLVE": ".host_synthesis",
     "SensorSource": ".devices.sources", "SensorStatus": ".devices.sources",
     "WiiSource": ".devices.sources", "SimulatedSource": ".devices.sources",
     "SensorAssignment": ".devices.assignment", "AssignmentEntry": ".devices.assignment",

@@ -21,32 +21,74 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from importlib.util import find_spec
+
 from .child_process import ChildProcess, stop_with_parent, teller
 
 #: Frames synthesized between two progress reports of a whole take.
 CHUNK_FRAMES = 250
 #: The module the child runs, by its top-level name.
 CHILD_MODULE = "mocap_core.host_synthesis"
+#: Whether the core has root motion (``root_motion``: the root's travel, height and heading,
+#: the feet locked) and the offline solve of a whole take (``solve``: looking ahead). Each
+#: arrives from its own branch; until then the root stays in place and a take is solved as
+#: Live solves it. (Once both are on main these are always True.)
+ROOT_MOTION = find_spec(f"{__package__}.root_motion") is not None
+OFFLINE_SOLVE = find_spec(f"{__package__}.solve") is not None
 
 
 class PoseSynthesis:
-    """One synthesis run of ``package``'s model: :meth:`step` a frame at a time (live),
-    :meth:`run` a take at once, each giving the poses and the root positions (None: the root
-    is not moved). A fresh one starts from no history."""
+    """One synthesis run of ``package``'s model as Live runs it (causal): :meth:`step` a frame
+    at a time, :meth:`run` a take at once, each giving the poses and the root positions (None:
+    the root is not moved). With root motion in the core (:data:`ROOT_MOTION`) the root moves
+    (``in_place``: it stays over the origin, its height and heading still solved) and every
+    frame must be stepped (:attr:`moves_root`). A fresh one starts from no history, at the
+    origin facing +Z."""
 
-    def __init__(self, package):
+    def __init__(self, package, in_place=False):
         self.package = package
-        self.synthesizer = package.model.synthesizer()
+        self.in_place = bool(in_place)
+        if ROOT_MOTION:
+            from .root_motion import RootMotionSynthesizer
+
+            self._root = RootMotionSynthesizer(package, in_place=self.in_place)
+            self.synthesizer = self._root.synthesizer
+        else:
+            self._root = None
+            self.synthesizer = package.model.synthesizer()
+
+    @property
+    def moves_root(self):
+        """True when the root is solved: each frame then counts (a skipped one is travel
+        lost), so a live session steps every frame and shows the newest."""
+        return self._root is not None
 
     def step(self, c):
         """``(pose (4K,), root position (3,) m or None)`` of one sensor frame ``c (C,)`` g."""
-        return self.synthesizer.step(c), None
+        if self._root is None:
+            return self.synthesizer.step(c), None
+        frame = self._root.step(c)
+        return frame.pose, frame.root_position
+
+    def reset(self, heading=0.0):
+        """Back to the origin facing ``heading`` (rad from +Z towards +X), the history
+        forgotten (the root's solver and the model's synthesizer start afresh)."""
+        if self._root is not None:
+            self._root.reset(heading=heading)
+        else:
+            self.synthesizer = self.package.model.synthesizer()
 
     def run(self, frames, progress=None):
         """``(poses (n, 4K), root positions (n, 3) m or None)`` of ``frames (n, C)`` g, as
         :meth:`step` would give them frame by frame; ``progress(fraction)`` (optional) is
-        called after every :data:`CHUNK_FRAMES` frames (the synthesizer's ``run_chunks``)."""
+        called after every :data:`CHUNK_FRAMES` frames (the synthesizer's ``run_chunks``; with
+        root motion, at the end)."""
         frames = np.asarray(frames, dtype=np.float32)
+        if self._root is not None:
+            track = self._root.run(frames, causal=True)
+            if progress is not None:
+                progress(1.0)
+            return np.asarray(track.poses), np.asarray(track.root_positions)
         poses = np.empty((len(frames), self.synthesizer.model.n_outputs_))
         for start, chunk in self.synthesizer.run_chunks(frames, CHUNK_FRAMES):
             poses[start:start + len(chunk)] = chunk
@@ -55,10 +97,31 @@ class PoseSynthesis:
         return poses, None
 
 
-def synthesis_of(package):
+def synthesis_of(package, in_place=False):
     """A callable making a fresh :class:`PoseSynthesis` of ``package`` (a session's own, and
     one per recorded take)."""
-    return lambda: PoseSynthesis(package)
+    return lambda: PoseSynthesis(package, in_place)
+
+
+def solve_whole_take(package, frames, in_place=False, causal=False, progress=None):
+    """``(poses (n, 4K), root positions (n, 3) m or None)`` of one take's ``frames (n, C)`` g
+    (the model's layout, mounts applied), as Bake solves it: offline, looking ahead over the
+    take where the core has that solve (:data:`OFFLINE_SOLVE`; ``causal``: exactly as Live
+    gives it), with the root's motion where the core solves it (:data:`ROOT_MOTION`;
+    ``in_place``: over the origin). ``progress(fraction)``: as far as the solve tells."""
+    frames = np.asarray(frames, dtype=np.float32)
+    if ROOT_MOTION and not causal:
+        from .root_motion import synthesize_take
+
+        track = synthesize_take(package, frames, in_place=bool(in_place), causal=False)
+        if progress is not None:
+            progress(1.0)
+        return np.asarray(track.poses), np.asarray(track.root_positions)
+    if OFFLINE_SOLVE and not causal:
+        from .solve import solve_take
+
+        return solve_take(package, frames, causal=False, progress=progress).poses, None
+    return PoseSynthesis(package, in_place).run(frames, progress)
 
 
 @dataclass
@@ -66,7 +129,8 @@ class TakeJob:
     """A whole take to synthesize: the ``model`` file; the take, a ``sensor_file`` (a sensor
     CSV) or a ``bvh`` take simulated with ``seed`` through ``layout`` (a sensor layout's JSON;
     None: the model's); ``mounts`` (a mounts file's JSON, applied to the readings; None: as
-    they are); the ``output`` ``.npz`` the child writes."""
+    they are); the ``output`` ``.npz`` the child writes; ``causal`` (solved as Live solves it,
+    not offline) and ``in_place`` (the root over the origin): see :func:`solve_whole_take`."""
 
     model: str
     output: str
@@ -75,6 +139,8 @@ class TakeJob:
     seed: int = 0
     layout: str = None
     mounts: str = None
+    causal: bool = False
+    in_place: bool = False
 
     def to_line(self):
         return json.dumps(asdict(self)) + "\n"
@@ -107,9 +173,9 @@ def take_frames(job, package):
     return np.asarray(times, dtype=np.float64), apply_mounts(frames, package.layout, mounts)
 
 
-def synthesize_take(job, tell):
-    """The child's work: ``job``'s take synthesized, ``tell(message)`` told its progress, the
-    result written to ``job.output`` (``times``, ``poses`` and, when the root moves,
+def run_job(job, tell):
+    """The child's work: ``job``'s take solved (:func:`solve_whole_take`), ``tell(message)``
+    told its progress, the result written to ``job.output`` (``times``, ``poses`` and, when the root moves,
     ``root_positions``)."""
     from .errors import MocapError
     from .modelfile import load_model
@@ -120,7 +186,8 @@ def synthesize_take(job, tell):
     if len(times) == 0:
         raise MocapError("the take has no frames")
     tell({"frames": len(times)})
-    poses, roots = PoseSynthesis(package).run(frames, lambda done: tell({"fraction": done}))
+    poses, roots = solve_whole_take(package, frames, job.in_place, job.causal,
+                                    lambda done: tell({"fraction": done}))
     arrays = {"times": times, "poses": poses}
     if roots is not None:
         arrays["root_positions"] = roots
@@ -183,7 +250,7 @@ def main():
 
     job = TakeJob.from_line(sys.stdin.readline())
     stop_with_parent()
-    return guarded(synthesize_take, job, teller(sys.stdout))
+    return guarded(run_job, job, teller(sys.stdout))
 
 
 if __name__ == "__main__":

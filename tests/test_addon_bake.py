@@ -81,8 +81,11 @@ def test_bake_keys_whole_scene_frames_sets_the_range_and_the_active_action(bakin
     scene = bpy.context.scene
     scene.frame_start = 5
     baking.settings.rig.bone_map["LeftLeg"].bone = ""  # the user unmapped one joint
+    baking.settings.bake.as_live = True  # compared with the live step loop below
     result, operator = run_bake()
     assert result == {'FINISHED'} and runtime.state.bake is None
+    job = operator._run.synthesis.spec
+    assert job.causal and not job.in_place
     action = bpy.data.actions["Baked"]
     assert baking.obj.animation_data.action == action  # the armature's active action
     assert action[keying.TAKE_PROPERTY]
@@ -133,7 +136,10 @@ def test_the_source_panels_simulated_take_is_baked(baking):
         str(bvh_path), 4
     baking.settings.bake.input = 'SOURCE'
     baking.settings.bake.timing = 'TAKE'
-    assert run_bake()[0] == {'FINISHED'}
+    baking.settings.bake.as_live = True
+    baking.settings.rig.in_place = True  # (the root's: it keeps the poses)
+    result, operator = run_bake()
+    assert result == {'FINISHED'} and operator._run.synthesis.spec.in_place
     motion, _ = read_take(bvh_path)
     frames = simulate_readings(motion, baking.package.layout, seed=4, fps=baking.package.fps)
     retargeter, expected = expected_rotations(

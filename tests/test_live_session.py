@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 
 from live_support import Clock, shortest_takes, small_model_files
-from mocap_core import (BackgroundSource, BoneMap, LiveEnded, LiveSession, LiveStats, Mount,
-                        Mounting, Mounts, PoseSynthesis, ReplaySource, Retargeter, RigRest,
-                        TakeSynthesis, apply_mounts, armature_bones, load_model,
-                        read_sensor_csv, read_take, simulate_readings, synthesis_of,
-                        write_sensor_csv)
+from mocap_core import (OFFLINE_SOLVE, ROOT_MOTION, BackgroundSource, BoneMap, LiveEnded,
+                        LiveSession, LiveStats, Mount, Mounting, Mounts, PoseSynthesis,
+                        ReplaySource, Retargeter, RigRest, TakeSynthesis, apply_mounts,
+                        armature_bones, load_model, read_sensor_csv, read_take,
+                        simulate_readings, solve_whole_take, synthesis_of, write_sensor_csv)
 from mocap_core import quat
 
 
@@ -89,18 +89,82 @@ def live(model_files):
 def test_a_tick_writes_the_newest_frame_and_counts_the_ones_between(live):
     s = live
     s.session.start()
-    reference = s.package.model.synthesizer()
+    reference = PoseSynthesis(s.package)
     assert s.session.tick()  # frame 0 at the start
-    expected = s.retargeter.local_rotations(reference.step(s.recording.frames[0]))[0]
+    expected = s.retargeter.local_rotations(reference.step(s.recording.frames[0])[0])[0]
     assert np.allclose(s.writers[-1].writes[-1][1], expected, atol=1e-12)
     assert not s.session.tick()  # no new frame: nothing written
     s.clock.now += 3 / 60.0  # three frames arrive; only the newest is shown
     assert s.session.tick()
-    expected = s.retargeter.local_rotations(reference.step(s.recording.frames[3]))[0]
+    if reference.moves_root:  # the root's travel: every frame is solved, the newest shown
+        reference.step(s.recording.frames[1]), reference.step(s.recording.frames[2])
+    expected = s.retargeter.local_rotations(reference.step(s.recording.frames[3])[0])[0]
     assert np.allclose(s.writers[-1].writes[-1][1], expected, atol=1e-12)
     stats = s.session.stats
     assert stats.frames_shown == 2 and stats.frames_skipped == 2 and stats.frames_seen == 4
-    assert len(s.writers[-1].writes) == 2 and s.writers[-1].writes[-1][2] is None
+    assert stats.frames_stepped == (2 if ROOT_MOTION else 0)
+    assert len(s.writers[-1].writes) == 2
+    assert (s.writers[-1].writes[-1][2] is None) == (not ROOT_MOTION)
+
+
+class RootStub:
+    """A synthesis whose root moves (a stand-in for the core's root motion): each step moves
+    the root 1 cm along +x; the poses are the model's."""
+
+    moves_root = True
+
+    def __init__(self, package):
+        self.inner = PoseSynthesis(package)
+        self.steps = 0
+        self.resets = []
+
+    def step(self, c):
+        pose, _ = self.inner.step(c)
+        self.steps += 1
+        return pose, np.array([0.01 * self.steps, 0.9, 0.0])
+
+    def reset(self, heading=0.0):
+        self.steps = 0
+        self.resets.append(heading)
+
+
+def test_with_root_motion_every_frame_is_solved_and_the_root_located(live):
+    s = live
+    stubs = []
+
+    def synthesis():
+        stubs.append(RootStub(s.package))
+        return stubs[-1]
+
+    s.writers.append(Writer())
+    session = LiveSession(s.session.source, synthesis, s.rig, lambda obj: (s.retargeter,
+                                                                           s.writers[-1]),
+                          clock=s.clock)
+    session.start()
+    assert session.tick() and stubs[0].steps == 1
+    s.clock.now += 3 / 60.0  # frames 1 and 2 solved unseen, 3 shown
+    assert session.tick() and stubs[0].steps == 4
+    location = s.writers[-1].writes[-1][2]
+    assert np.allclose(location, s.retargeter.root_locations([0.04, 0.9, 0.0])[0])
+    assert session.stats.frames_stepped == 2 and session.stats.frames_skipped == 2
+    session.back_to_origin()
+    assert stubs[0].resets == [0.0] and stubs[0].steps == 0
+    s.clock.now += 1 / 60.0 + 1e-5
+    assert session.tick() and stubs[0].steps == 1
+    assert np.allclose(s.writers[-1].writes[-1][2],
+                       s.retargeter.root_locations([0.01, 0.9, 0.0])[0])
+    session.stop()
+
+
+def test_a_whole_take_as_live_is_the_step_loop(live):
+    poses, roots = solve_whole_take(live.package, live.recording.frames, causal=True)
+    reference = PoseSynthesis(live.package)
+    steps = [reference.step(frame) for frame in live.recording.frames]
+    assert np.allclose(poses, [pose for pose, _ in steps], atol=1e-12)
+    assert (roots is None) == (not ROOT_MOTION)
+    if not (ROOT_MOTION or OFFLINE_SOLVE):  # until they land, every solve is the live one
+        offline, _ = solve_whole_take(live.package, live.recording.frames)
+        assert np.array_equal(offline, poses)
 
 
 def test_the_frame_rate_needs_a_window_of_ticks():
@@ -142,7 +206,8 @@ def test_the_take_is_recorded_on_its_own_thread_as_a_whole_take_synthesis_gives_
     expected = s.retargeter.local_rotations(poses)
     assert np.all(np.abs(quat.dots(take.rotations, expected)) > 1 - 1e-6)
     assert take.action_name == "LiveTake" and take.start_frame == 10 and take.scene_fps == 60.0
-    assert take.locations is None and roots is None and take.bone_names == s.retargeter.bone_names
+    assert (take.locations is None) == (roots is None) == (not ROOT_MOTION)
+    assert take.bone_names == s.retargeter.bone_names
     assert take.csv_path == tmp_path / "take.csv" and len(take.times) == 8
 
 
@@ -224,14 +289,16 @@ def test_a_background_source_has_no_frames_until_made_and_raises_its_error(live,
 
 
 def test_a_take_synthesized_in_a_child_process_is_the_step_loop(live, model_files):
-    synthesis = TakeSynthesis(model_files.model, sensor_file=str(model_files.csv)).start()
+    synthesis = TakeSynthesis(model_files.model, sensor_file=str(model_files.csv),
+                              causal=True).start()  # as Live
     synthesis.join(600)
     assert synthesis.finished and synthesis.error is None and synthesis.fraction == 1.0
     assert synthesis.process.pid != os.getpid() and synthesis.process.returncode == 0
-    reference = live.package.model.synthesizer()
-    expected = np.array([reference.step(frame) for frame in live.recording.frames])
+    reference = PoseSynthesis(live.package)
+    expected = np.array([reference.step(frame)[0] for frame in live.recording.frames])
     assert np.allclose(synthesis.poses, expected, atol=1e-12)
-    assert np.allclose(synthesis.times, live.recording.times) and synthesis.root_positions is None
+    assert np.allclose(synthesis.times, live.recording.times)
+    assert (synthesis.root_positions is None) == (not ROOT_MOTION)
     assert synthesis.n_frames == len(live.recording.frames)
 
 
@@ -241,7 +308,7 @@ def test_a_simulated_take_is_made_in_the_child_with_its_layout_and_mounts(live, 
     turned = quat.multiply(spec.rotation, quat.about_axis(np.array([1.0, 0, 0]), 0.5))
     mounts = Mounts([Mount(spec.name, spec.bone, tuple(turned), 1.0)])
     bvh = shortest_takes(3)[2]
-    synthesis = TakeSynthesis(model_files.model, bvh=str(bvh), seed=4,
+    synthesis = TakeSynthesis(model_files.model, bvh=str(bvh), seed=4, causal=True,
                               layout=package.layout.to_json(), mounts=mounts.to_json()).start()
     synthesis.join(600)
     assert synthesis.error is None

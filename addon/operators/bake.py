@@ -105,6 +105,7 @@ class LOWCOST_MOCAP_OT_bake(bpy.types.Operator):
     def execute(self, context):
         package = model_package(context)
         take, label, self._note = bake_take(context, package)
+        take.update(causal=settings(context).bake.as_live, in_place=settings(context).rig.in_place)
         run = BakeRun(package, model_path(settings(context)), take, RigHandle(armature(context)),
                       bone_map(context), settings(context).bake.action_name, label).start()
         runtime.state.bake, runtime.state.bake_status = run, ""

@@ -39,7 +39,8 @@ def build_session(context):
     setup = rig_setup(package, lambda: scene_bone_map(bpy.context.scene))
     source_settings = settings(context).source
     scene_setup.check_files(settings(context))  # the panels say which mounts it uses
-    return LiveSession(open_source(source_settings, package), synthesis_of(package),
+    in_place = settings(context).rig.in_place
+    return LiveSession(open_source(source_settings, package), synthesis_of(package, in_place),
                        RigHandle(armature(context)), setup,
                        mounting=live_mounting(source_settings, package))
 
@@ -302,5 +303,24 @@ class LOWCOST_MOCAP_OT_record_stop(bpy.types.Operator):
         return {'FINISHED'}
 
 
+class LOWCOST_MOCAP_OT_live_back_to_origin(bpy.types.Operator):
+    """Bring the live armature back to its origin, facing forward (the performer's travel so
+    far is forgotten; a take being recorded keeps its own)"""
+
+    bl_idname = "lowcost_mocap.live_back_to_origin"
+    bl_label = "Back to Origin"
+
+    @classmethod
+    def poll(cls, context):
+        if runtime.state.live is None:
+            cls.poll_message_set("Live is not running")
+            return False
+        return True
+
+    def execute(self, context):
+        runtime.state.live.back_to_origin()
+        return {'FINISHED'}
+
+
 CLASSES = (LOWCOST_MOCAP_OT_live, LOWCOST_MOCAP_OT_live_stop, LOWCOST_MOCAP_OT_record_start,
-           LOWCOST_MOCAP_OT_record_stop)
+           LOWCOST_MOCAP_OT_record_stop, LOWCOST_MOCAP_OT_live_back_to_origin)

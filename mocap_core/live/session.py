@@ -19,6 +19,10 @@ from ..errors import MocapError
 from ..mounts import NO_MOUNTING
 from .stats import LiveStats
 
+#: The most frames one tick steps through unseen when the root moves (2 s at 60 Hz): after a
+#: longer stall the root's travel of the rest is lost rather than the tick made long.
+MAX_CATCH_UP = 120
+
 
 class LiveEnded(MocapError):
     """The session cannot go on (its rig was deleted, its source failed): says why."""
@@ -131,16 +135,34 @@ class LiveSession:
             self._stale_rig = False
         if self.recorder is not None:
             self._record()
+        shown = self._last_index
         frame = self._newest_frame()
         if frame is None:
             self.ended = self.source.finished and self._last_index is not None
             return False
+        if self._synthesis.moves_root and shown is not None:
+            self._catch_up(shown, frame.index)
         pose, root = self._synthesis.step(self.mounting.apply(frame.values))
         location = None if root is None else self.retargeter.root_locations(root)
         self.writer.write(obj, self.retargeter.local_rotations(pose)[-1],
                           None if location is None else location[-1])
         self.stats.count(started, self.clock())
         return True
+
+    def _catch_up(self, shown, newest):
+        """Step the synthesis through the frames between the one ``shown`` last and the
+        ``newest`` (root motion: each frame is travel), at most :data:`MAX_CATCH_UP` of them;
+        they are not shown. Frames with a sensor not reading are passed over."""
+        between = [f for f in self.source.frames_after(shown) if f.index < newest]
+        for frame in between[-MAX_CATCH_UP:]:
+            if np.all(np.isfinite(frame.values)):
+                self._synthesis.step(self.mounting.apply(frame.values))
+        self.stats.frames_stepped += len(between[-MAX_CATCH_UP:])
+
+    def back_to_origin(self, heading=0.0):
+        """The root back at the origin facing ``heading`` (rad from +Z towards +X), the
+        synthesis's history forgotten (the Live panel's Back to Origin)."""
+        self._synthesis.reset(heading)
 
     def _record(self):
         """Hand the frames that arrived since the last tick to the recorder."""

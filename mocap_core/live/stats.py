@@ -19,14 +19,16 @@ class LiveStats:
     sensors' frames come; ``tick_ms`` / ``tick_max_ms``: mean and longest time from picking up
     a frame to the pose written over the last :data:`TICK_WINDOW` ticks that showed one (ms);
     ``frames_shown``, ``frames_skipped`` (newer frames arrived before the older were shown:
-    never shown, still recorded) and ``frames_waiting`` (dropped because a sensor had no
-    reading yet).
+    never shown, still recorded), ``frames_stepped`` (of the skipped ones, those synthesized
+    unseen so the root's travel counts them: with root motion) and ``frames_waiting`` (dropped
+    because a sensor had no reading yet).
     """
 
     def __init__(self):
         self.frames_shown = 0
         self.frames_skipped = 0
         self.frames_waiting = 0
+        self.frames_stepped = 0
         self._shown_at = deque()
         self._ticks = deque(maxlen=TICK_WINDOW)
 
