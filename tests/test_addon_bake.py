@@ -19,8 +19,8 @@ from addon_support import cmu_rig, empty_scene, import_addon, small_model_files,
 addon = import_addon()
 from lowcost_mocap.addon import keying, rig, runtime  # noqa: E402
 from lowcost_mocap.addon.operators import bake as bake_operators  # noqa: E402
-from lowcost_mocap.mocap_core import (BoneMap, load_model, quat, read_sensor_csv,  # noqa: E402
-                                      read_take, simulate_readings)
+from lowcost_mocap.mocap_core import (ROOT_MOTION, BoneMap, load_model, quat,  # noqa: E402
+                                      read_sensor_csv, read_take, simulate_readings)
 
 BAKE = bake_operators.LOWCOST_MOCAP_OT_bake
 TIMER = SimpleNamespace(type='TIMER')
@@ -77,6 +77,11 @@ def expected_rotations(package, obj, bone_map, frames):
     return retargeter, quat.make_continuous(retargeter.local_rotations(poses))
 
 
+def covered_frames(recording, scene_fps=24.0):
+    """Whole scene frames the take covers."""
+    return int(np.floor((recording.times[-1] - recording.times[0]) * scene_fps + 1e-3)) + 1
+
+
 def test_bake_keys_whole_scene_frames_sets_the_range_and_the_active_action(baking):
     scene = bpy.context.scene
     scene.frame_start = 5
@@ -94,9 +99,12 @@ def test_bake_keys_whole_scene_frames_sets_the_range_and_the_active_action(bakin
     retargeter, expected = expected_rotations(baking.package, baking.obj, bone_map,
                                               recording.frames)
     keyed = {fc.data_path for fc in keying.action_fcurves(action)}
-    assert keyed == {keying.rotation_path(name) for name in retargeter.bone_names}
-    n = len(recording.frames)
-    covered = int(np.floor((recording.times[-1] - recording.times[0]) * 24.0 + 1e-3)) + 1
+    root = {keying.bone_path(retargeter.root_bone, "location")} if ROOT_MOTION else set()
+    assert keyed == {keying.rotation_path(name) for name in retargeter.bone_names} | root
+    if ROOT_MOTION:  # the root's location (knn has no matcher: it stays over the origin)
+        frames, locations = keying.read_keys(action, retargeter.root_bone, "location", 3)
+        assert len(frames) == covered_frames(recording) and np.all(np.isfinite(locations))
+    n, covered = len(recording.frames), covered_frames(recording)
     for b, name in enumerate(retargeter.bone_names):
         frames, values = keying.read_rotation_keys(action, name)
         assert np.array_equal(frames, 5 + np.arange(covered))  # every whole frame of 24 fps

@@ -15,7 +15,8 @@ from live_support import Clock, shortest_takes, small_model_files
 from mocap_core import (OFFLINE_SOLVE, ROOT_MOTION, BackgroundSource, BoneMap, LiveEnded,
                         LiveSession, LiveStats, Mount, Mounting, Mounts, PoseSynthesis,
                         ReplaySource, Retargeter, RigRest, TakeSynthesis, apply_mounts,
-                        armature_bones, load_model, read_sensor_csv, read_take,
+                        armature_bones, build_database, core_to_blender, default_takes,
+                        fit_package, load_model, read_sensor_csv, read_take,
                         simulate_readings, solve_whole_take, synthesis_of, write_sensor_csv)
 from mocap_core import quat
 
@@ -353,3 +354,28 @@ def test_a_looping_replay_plays_again_one_frame_period_after_its_end(model_files
     first = source.frames_after(-1)
     assert np.array_equal(newest.values, first[2].values) and len(first) == n + 3
     assert [f.time for f in first] == sorted(f.time for f in first)  # times keep increasing
+
+
+@pytest.mark.skipif(not ROOT_MOTION, reason="the core has no root motion yet (branch root)")
+def test_a_walk_moves_a_rig_twice_the_size_twice_as_far_in_blenders_frame():
+    walks = [path for path in default_takes() if path.name.startswith(("07_01", "07_02"))]
+    database = build_database(walks, progress=False)
+    package = fit_package("match", database)
+    skeleton = package.skeleton
+    heads, tails = armature_bones(skeleton, package.rest_root_position)
+    rest = quat.identity((skeleton.n_joints,))
+    big = RigRest(skeleton.names, skeleton.parents, rest, rest, quat.identity(), 2.0 * heads,
+                  2.0 * np.linalg.norm(tails - heads, axis=1))  # every length doubled
+    retargeter = Retargeter(skeleton, package.joint_names, BoneMap.identity(skeleton.names), big)
+    assert retargeter.scale == pytest.approx(2.0) and retargeter.root_bone == skeleton.names[0]
+    frames = database.c[database.take_slice(database.take_names.index("07_01"))]
+    for causal in (True, False):
+        poses, roots = solve_whole_take(package, frames, causal=causal)
+        locations = retargeter.root_locations(roots)  # rest identity: the armature's frame
+        walked = np.linalg.norm(roots[-1, [0, 2]] - roots[0, [0, 2]])
+        assert walked > 2.0  # 07_01 walks 3.6 m
+        moved = locations[-1] - locations[0]
+        assert np.hypot(moved[0], moved[1]) == pytest.approx(2.0 * walked, rel=1e-9)
+        assert np.allclose(locations, 2.0 * core_to_blender(roots) - 2.0 * heads[0])  # Z up
+    _, still = solve_whole_take(package, frames, in_place=True)
+    assert np.all(still[:, [0, 2]] == 0.0)

@@ -9,7 +9,7 @@ autosave while a modal operator runs, and a training can take twenty minutes.
 import time
 
 import bpy
-from bpy.props import StringProperty
+from bpy.props import BoolProperty, StringProperty
 
 from ...mocap_core import (DEFAULT_METHOD, TrainingJob, default_takes, expected_seconds,
                            form_params, speed_probe, stage_shares)
@@ -50,14 +50,15 @@ class LOWCOST_MOCAP_OT_load_model(bpy.types.Operator):
 
 def panel_training_job(context, output_path):
     """A TrainingJob from the Model panel's data, method and that method's own parameters,
-    writing ``output_path``."""
+    writing ``output_path`` (replacing it if it exists: the user picked it in the file
+    browser, which marks an existing name as Save As does)."""
     model = settings(context).model
     if not model.train_input:
         raise UserError("choose the training data first (a database .npz or a BVH folder)")
     fields = getattr(model.train_params, model.method)
     return TrainingJob(absolute(model.train_input), model.method,
                        form_params(model.method, fields), absolute(output_path),
-                       seed=model.seed)
+                       seed=model.seed, replace=True)
 
 
 def default_model_path(model_settings):
@@ -70,11 +71,12 @@ def default_model_path(model_settings):
 
 def default_training_job(context):
     """A TrainingJob of :data:`DEFAULT_METHOD` (its default parameters) on the embedded CMU
-    takes, writing :func:`default_model_path`."""
+    takes, writing :func:`default_model_path` (replacing it: its dialog says so)."""
     model = settings(context).model
     info = runtime.state.bundled_info or {}
     return TrainingJob(default_takes(), DEFAULT_METHOD, {}, default_model_path(model),
-                       seed=model.seed, shares=stage_shares(info.get("stage_seconds")))
+                       seed=model.seed, shares=stage_shares(info.get("stage_seconds")),
+                       replace=True)
 
 
 def default_training_estimate():
@@ -184,6 +186,7 @@ class LOWCOST_MOCAP_OT_train_model(TrainingOperator, bpy.types.Operator):
 
     filepath: StringProperty(subtype='FILE_PATH', description="Model file to write")
     filter_glob: StringProperty(default="*.npz", options={'HIDDEN'})
+    check_existing: BoolProperty(default=True, options={'HIDDEN'})  # an existing name in red
 
     @classmethod
     def poll(cls, context):
@@ -214,6 +217,9 @@ class LOWCOST_MOCAP_OT_train_default_model(TrainingOperator, bpy.types.Operator)
         started = time.monotonic()
         runtime.state.training_estimate_s = default_training_estimate()
         print(f"Low-Cost Mocap: speed probe in {time.monotonic() - started:.1f} s", flush=True)
+        self._replaces = default_model_path(settings(context).model)
+        if not self._replaces.exists():  # asked once, here, not in draw() (no disk in draw)
+            self._replaces = None
         return context.window_manager.invoke_props_dialog(self, width=360)
 
     def draw(self, context):
@@ -222,6 +228,10 @@ class LOWCOST_MOCAP_OT_train_default_model(TrainingOperator, bpy.types.Operator)
                                f"{duration_text(estimate)} here" if estimate is not None
                           else f"{DEFAULT_METHOD} on the embedded takes (duration unknown)")
         self.layout.label(text="Blender stays usable; the Model panel shows the progress")
+        replaces = getattr(self, "_replaces", None)
+        if replaces is not None:
+            self.layout.label(text=f"Replaces {replaces.name} (your retrained model)",
+                              icon='ERROR')
 
     def job(self, context):
         return default_training_job(context)

@@ -4,6 +4,7 @@ read, per stage, per epoch of a network) and its elapsed time, read without bloc
 
 import os
 import time
+from dataclasses import fields
 from pathlib import Path
 
 from .job import STAGES, TrainingSpec
@@ -39,14 +40,20 @@ class TrainingJob(TrainingProcess):
     ``inputs``: a database file (``.npz``), or BVH files and folders (one path or a list; then a
     database is built with the sensor simulation seeded by ``seed``). ``shares``: the progress
     bar's share of each stage (:func:`stage_shares`; default :data:`DEFAULT_SHARES`).
+    ``replace``: an existing ``output_path`` may be replaced (the user agreed); without it the
+    job's schema refuses one (where it has the field: branch ``hardening``'s TrainingSpec).
     """
 
-    def __init__(self, inputs, method, params, output_path, seed=0, shares=None):
+    def __init__(self, inputs, method, params, output_path, seed=0, shares=None,
+                 replace=False):
         inputs = _input_paths(inputs)
         if not inputs:
             raise ValueError("no training data given")
-        super().__init__(TrainingSpec(inputs=inputs, method=method, output=str(Path(output_path)),
-                                      params=dict(params), seed=int(seed)))
+        spec = {"inputs": inputs, "method": method, "output": str(Path(output_path)),
+                "params": dict(params), "seed": int(seed)}
+        if "replace" in {field.name for field in fields(TrainingSpec)}:
+            spec["replace"] = bool(replace)
+        super().__init__(TrainingSpec(**spec))
         self.shares = dict(shares or DEFAULT_SHARES)
         self.started_at = None
 
