@@ -443,12 +443,15 @@ def default_model(retrain=False):
         print(f"the default model of these sources is cached: {cached}")
         return cached, json.loads(info_path.read_text(encoding="utf-8"))
     MODEL_CACHE.mkdir(parents=True, exist_ok=True)
+    before = speed_probe()
     stages = train_default_model(cached)
+    after = speed_probe()  # the fastest of both: a shared machine's load comes and goes
+    probe = {stage: min(before[stage], after[stage]) for stage in before}
     data = cached.read_bytes()
     info = {"format": "mocap-default-model-info", "version": 1, "method": DEFAULT_METHOD,
             "core_version": mocap_core.__version__, "bytes": len(data),
             "sha256": hashlib.sha256(data).hexdigest(), "stage_seconds": stages,
-            "probe_seconds": {name: round(value, 4) for name, value in speed_probe().items()},
+            "probe_seconds": {name: round(value, 4) for name, value in probe.items()},
             "machine": f"{machine.system()} {machine.machine()}, {os.cpu_count()} CPUs",
             "built": time.strftime("%Y-%m-%d")}
     write_text(info_path, json.dumps(info, indent=2) + "\n")

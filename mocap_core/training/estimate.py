@@ -10,6 +10,7 @@ whether a training takes two minutes or twenty.
 """
 
 import time
+from contextlib import nullcontext
 
 import numpy as np
 
@@ -54,13 +55,29 @@ def _fit_network():
               seed=0)
 
 
+def training_threads():
+    """The BLAS threads a training child runs with (its ``OMP_NUM_THREADS``, set by
+    :func:`~mocap_core.child_process.child_environment`: the physical cores), as a context
+    this process's BLAS is held to meanwhile (nothing where threadpoolctl is missing)."""
+    from ..child_process import physical_cores
+
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return nullcontext()
+    return threadpool_limits(limits=physical_cores() or None)
+
+
 def speed_probe(repeats=PROBE_REPEATS):
     """This machine's speed at a training's two kinds of work -> ``{stage: seconds}``: reading
     and simulating the shortest embedded take (:data:`READING_STAGE`) and fitting a small
-    network (:data:`FITTING_STAGE`), each the fastest of ``repeats`` runs."""
-    _fit_network()  # the first fit imports scikit-learn: not timed
-    return {READING_STAGE: _fastest(_read_and_simulate, repeats),
-            FITTING_STAGE: _fastest(_fit_network, repeats)}
+    network (:data:`FITTING_STAGE`) with the training child's BLAS threads
+    (:func:`training_threads`: more threads than cores, on a busy machine, made the fit ten
+    times slower), each the fastest of ``repeats`` runs."""
+    with training_threads():
+        _fit_network()  # the first fit imports scikit-learn: not timed
+        return {READING_STAGE: _fastest(_read_and_simulate, repeats),
+                FITTING_STAGE: _fastest(_fit_network, repeats)}
 
 
 def expected_seconds(stage_seconds, probe_there, probe_here):
