@@ -337,6 +337,11 @@ class GuidedSynthesizer(Synthesizer):
         self.parts.follow(pose)
         return pose
 
+    def matched(self):
+        """The matcher's :meth:`~.parts.PartsSynthesizer.matched`: per part, trunk first,
+        the rows of its last blend and their normalized weights."""
+        return self.parts.matched()
+
     def _root_free(self, poses):
         """``poses (n, 4K)`` with the root joint's heading removed (in place)."""
         if self.root >= 0:

@@ -309,6 +309,7 @@ class MatchingSynthesizer(FilteredSearchSynthesizer):
         self._recent = np.zeros((0, self.model.features_.shape[1]))
         self.candidates = np.zeros(0, dtype=np.int64)
         self.costs = np.zeros(0)
+        self.last_blend = (np.zeros(0, dtype=np.int64), np.zeros(0))
         self._seen = np.zeros(len(self.model.features_), dtype=np.int64)  # frame a row joined
         self._frame = 0
         self._distances = np.zeros((0, len(self._lags)))  # the candidates' lag distances
@@ -332,6 +333,12 @@ class MatchingSynthesizer(FilteredSearchSynthesizer):
         before the exponential filter and the renormalization (``advance`` without its end)."""
         self._update_pool(terms, i)
         return self._blend()
+
+    def matched(self):
+        """``[(rows (m,) int64, weights (m,))]``: the database rows the last blend showed
+        (``lead`` on, within their takes) and their normalized weights, one entry (the one
+        part; :meth:`~.parts.PartsSynthesizer.matched` lists one per part)."""
+        return [self.last_blend]
 
     def follow(self, pose):
         """Take ``pose (4K,)`` (unit, float64) as the last output: the next blend's hemisphere
@@ -404,7 +411,8 @@ class MatchingSynthesizer(FilteredSearchSynthesizer):
         best = self.candidates[:model.n_blend]
         weights = 1.0 / (self.costs[:len(best)] + MIN_COST)
         shown = np.minimum(best + model.lead_frames_, model.take_end_[best])
-        return blend_poses(model.q_[shown].astype(np.float64), weights / weights.sum(),
+        self.last_blend = (shown, weights / weights.sum())
+        return blend_poses(model.q_[shown].astype(np.float64), self.last_blend[1],
                            reference=self._previous)
 
 

@@ -328,6 +328,12 @@ class PartsSynthesizer(Synthesizer):
             pose[columns] = part.blended(part_terms, i)
         return pose
 
+    def matched(self):
+        """Per part, trunk first, ``(rows (m,) int64, weights (m,))``: the database rows its
+        last blend showed and their normalized weights (:meth:`.matching.MatchingSynthesizer.
+        matched`)."""
+        return [part.last_blend for part in self.parts]
+
     def follow(self, pose):
         """Take ``pose (4K,)`` (unit, float64) as the last output of every part."""
         for part, columns in zip(self.parts, self._part_columns):

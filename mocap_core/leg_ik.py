@@ -1,0 +1,246 @@
+"""The legs of a skeleton, their forward kinematics from pose vectors, and two-bone leg IK.
+
+:class:`Legs` finds, on any skeleton, each leg's thigh (``upleg``), shin (``leg``), foot and
+toe joints by name (:func:`~mocap_core.sensing.bones.bone_key`: CMU ``LeftUpLeg``,
+``LeftLeg``, ``LeftFoot``, ``LeftToeBase``; Mixamo, Rigify, Daz spellings alike), and computes
+from pose vectors ``(n, 4K)`` the positions and orientations of the joints on the two chains
+from the root to the toes (:meth:`Legs.kinematics`: rotation matrices, one level of the
+hierarchy at a time for both legs and every frame at once, so a live frame costs a few dozen
+numpy calls). :func:`leg_length` is the length root motion is measured in: thigh plus shin, m.
+
+:meth:`Legs.reach` is the two-bone IK (Holden's analytic form, "Simple Two Joint IK": the
+knee's angle from the law of cosines, then the thigh turned onto the target): it moves ankles
+onto targets by turning the thighs and knees, each foot keeping its world orientation (a
+planted toe stays put), and writes the new local rotations into the pose vectors. Every
+computation is row by row, so a frame gets the same numbers alone or among thousands.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import quat
+from .sensing.bones import bone_key
+
+#: Sides of the legs, in the order every per-foot array uses: left, then right.
+SIDES = ("L", "R")
+#: The body parts of a leg's joints (``bone_key`` parts), hip to toe.
+LEG_PARTS = ("upleg", "leg", "foot", "toebase")
+#: Targets closer than this to the edge of a leg's reach are clamped (m).
+REACH_MARGIN_M = 1e-4
+
+
+@dataclass(frozen=True)
+class Leg:
+    """One leg: skeleton joint indices of its ``upleg`` (hip joint), ``knee`` (``leg`` part),
+    ``foot`` (ankle) and ``toe`` (-1: none), and ``chain``, the joints from the root down to the
+    last of them, in order."""
+
+    side: str
+    upleg: int
+    knee: int
+    foot: int
+    toe: int
+    chain: tuple
+
+
+def find_leg(skeleton, side):
+    """The :class:`Leg` of ``side`` (``"L"`` or ``"R"``), or None when the skeleton lacks its
+    thigh, shin or foot, or they are not one chain."""
+    joints = {}
+    for j, name in enumerate(skeleton.names):
+        key = bone_key(name)
+        if key.side == side and key.part in LEG_PARTS and key.part not in joints:
+            joints[key.part] = j
+    if not all(part in joints for part in LEG_PARTS[:3]):
+        return None
+    toe = joints.get("toebase", -1)
+    if toe >= 0 and skeleton.parents[toe] != joints["foot"]:
+        toe = -1
+    chain = [toe if toe >= 0 else joints["foot"]]
+    while chain[-1] != 0:
+        chain.append(int(skeleton.parents[chain[-1]]))
+    chain.reverse()
+    if not (skeleton.parents[joints["foot"]] == joints["leg"]
+            and skeleton.parents[joints["leg"]] == joints["upleg"]):
+        return None
+    return Leg(side, joints["upleg"], joints["leg"], joints["foot"], toe, tuple(chain))
+
+
+def leg_length(skeleton):
+    """Thigh plus shin length (m) of ``skeleton``: the mean over its legs of the rest offsets
+    of the knee and the ankle; half the rest height when it has no leg."""
+    legs = [leg for leg in (find_leg(skeleton, side) for side in SIDES) if leg is not None]
+    if not legs:
+        return max(skeleton.height() / 2.0, 1e-3)
+    return float(np.mean([np.linalg.norm(skeleton.offsets[leg.knee])
+                          + np.linalg.norm(skeleton.offsets[leg.foot]) for leg in legs]))
+
+
+class Legs:
+    """Both legs of ``skeleton`` driven by pose vectors of ``joint_names`` (see the module
+    docstring); ValueError when the skeleton lacks a leg (thigh, shin and foot of a side).
+
+    ``joints (J,)``: the skeleton joints on the two chains (root first, skeleton order), the rows
+    of :meth:`kinematics`' arrays; ``points``: the rows of the contact points, left foot, left
+    toe, right foot, right toe (a leg without a toe: its foot twice); ``length``: leg length, m.
+    """
+
+    def __init__(self, skeleton, joint_names):
+        legs = [find_leg(skeleton, side) for side in SIDES]
+        if any(leg is None for leg in legs):
+            raise ValueError("the skeleton has no two legs (thigh, shin and foot joints of "
+                             "each side) to stand on")
+        self.skeleton, self.legs = skeleton, legs
+        self.joints = sorted({j for leg in legs for j in leg.chain})
+        row = {j: r for r, j in enumerate(self.joints)}
+        names = list(joint_names)
+        self.columns = np.array([names.index(skeleton.names[j]) if skeleton.names[j] in names
+                                 else -1 for j in self.joints])
+        self.parents = np.array([row.get(int(skeleton.parents[j]), -1) for j in self.joints])
+        self.offsets = skeleton.offsets[self.joints]
+        depth = np.zeros(len(self.joints), dtype=np.int64)
+        for r in range(1, len(self.joints)):
+            depth[r] = depth[self.parents[r]] + 1
+        self.levels = [np.flatnonzero(depth == d) for d in range(1, int(depth.max()) + 1)]
+        self.rows = np.array([[row[leg.upleg], row[leg.knee], row[leg.foot]] for leg in legs])
+        self.points = np.array([row[j] for leg in legs
+                                for j in (leg.foot, leg.toe if leg.toe >= 0 else leg.foot)])
+        self.length = leg_length(skeleton)
+        #: Whether IK can turn each leg (its thigh, knee and foot are pose joints).
+        self.movable = (self.columns[self.rows] >= 0).all(axis=1)
+
+    def local_rotations(self, poses):
+        """``(n, J, 4)`` the local rotations of the chain joints in ``poses (n, 4K)`` (identity
+        for the skeleton joints that are not pose joints)."""
+        poses = np.asarray(poses, dtype=np.float64)
+        local = np.zeros((len(poses), len(self.joints), 4))
+        local[..., 0] = 1.0
+        present = np.flatnonzero(self.columns >= 0)
+        columns = 4 * self.columns[present, None] + np.arange(4)
+        local[:, present] = poses[:, columns]
+        return local
+
+    def kinematics(self, poses):
+        """Positions ``(n, J, 3)`` m and world rotation matrices ``(n, J, 3, 3)`` of the chain
+        joints for ``poses (n, 4K)``, the root at the origin."""
+        rotations = matrices(self.local_rotations(poses))
+        positions = np.zeros(rotations.shape[:2] + (3,))
+        for rows in self.levels:
+            parents = self.parents[rows]
+            positions[:, rows] = positions[:, parents] + np.einsum(
+                "nrij,rj->nri", rotations[:, parents], self.offsets[rows])
+            rotations[:, rows] = rotations[:, parents] @ rotations[:, rows]
+        return positions, rotations
+
+    def reach(self, poses, positions, rotations, targets, active):
+        """Two-bone IK: for each frame and leg where ``active (n, 2) bool``, turn the thigh and
+        knee so that the ankle reaches ``targets (n, 2, 3)`` m (clamped to the leg's reach), the
+        foot keeping its world orientation. ``poses (n, 4K)`` get the new local rotations, and
+        ``positions``/``rotations`` (of :meth:`kinematics`, in the targets' world) the new
+        thigh, knee, foot and toe positions and orientations (in place). A leg whose thigh, knee
+        or foot is not a pose joint is left as it is."""
+        frames, legs = np.nonzero(np.asarray(active) & self.movable[None, :])
+        if not len(frames):
+            return
+        upleg, knee, foot = (self.rows[legs, k] for k in range(3))
+        a, b, c = positions[frames, upleg], positions[frames, knee], positions[frames, foot]
+        t = targets[frames, legs]
+        thigh, shin = _norms(b - a), _norms(c - b)
+        reach = np.clip(_norms(t - a), REACH_MARGIN_M, thigh + shin - REACH_MARGIN_M)
+        bend_now, knee_now = _angle(c - a, b - a), _angle(a - b, c - b)
+        bend_to = np.arccos(np.clip((shin ** 2 - thigh ** 2 - reach ** 2)
+                                    / (-2.0 * thigh * reach), -1.0, 1.0))
+        knee_to = np.arccos(np.clip((reach ** 2 - thigh ** 2 - shin ** 2)
+                                    / (-2.0 * thigh * shin), -1.0, 1.0))
+        forward = rotations[frames, upleg, :, 2]  # a straight leg bends about the thigh's +Z
+        bend_axis = _unit(_cross(c - a, b - a), _unit(_cross(c - a, forward)))
+        bend = axis_angle_matrices(bend_axis, bend_to - bend_now)
+        flex = bend @ axis_angle_matrices(bend_axis, knee_to - knee_now)
+        bent = a + np.einsum("nij,nj->ni", bend, b - a) + np.einsum("nij,nj->ni", flex, c - b)
+        swing = axis_angle_matrices(_unit(_cross(bent - a, t - a), bend_axis),
+                                    _angle(bent - a, t - a))
+        thigh_world = swing @ bend @ rotations[frames, upleg]
+        knee_world = swing @ flex @ rotations[frames, knee]
+        foot_world = rotations[frames, foot]
+        parent_world = rotations[frames, self.parents[upleg]]
+        locals_ = np.stack([_transposed(parent_world) @ thigh_world,
+                            _transposed(thigh_world) @ knee_world,
+                            _transposed(knee_world) @ foot_world], axis=1)
+        quaternions = quat.align_to(quat.from_matrix(locals_), self._pose_quaternions(
+            poses, frames, np.stack([upleg, knee, foot], axis=1)))
+        for k, rows in enumerate((upleg, knee, foot)):
+            columns = 4 * self.columns[rows, None] + np.arange(4)
+            poses[frames[:, None], columns] = quaternions[:, k]
+        new_knee = a + np.einsum("nij,nj->ni", thigh_world, self.offsets[knee])
+        new_ankle = new_knee + np.einsum("nij,nj->ni", knee_world, self.offsets[foot])
+        toes = self.points[2 * legs + 1]
+        with_toe = toes != foot
+        positions[frames[with_toe], toes[with_toe]] += (new_ankle - c)[with_toe]
+        positions[frames, knee], positions[frames, foot] = new_knee, new_ankle
+        rotations[frames, upleg], rotations[frames, knee] = thigh_world, knee_world
+
+    def _pose_quaternions(self, poses, frames, rows):
+        """``(m, 3, 4)`` the pose's quaternions of chain ``rows (m, 3)`` in ``frames (m,)``."""
+        columns = 4 * self.columns[rows][..., None] + np.arange(4)
+        return np.asarray(poses)[frames[:, None, None], columns]
+
+
+def matrices(q):
+    """Rotation matrices ``(..., 3, 3)`` of unit quaternions ``q (..., 4)`` wxyz (``v' = m
+    v``)."""
+    q = np.asarray(q, dtype=np.float64)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz, wx, wy, wz = x * y, x * z, y * z, w * x, w * y, w * z
+    m = np.empty(q.shape[:-1] + (3, 3))
+    m[..., 0, 0] = 1.0 - 2.0 * (yy + zz)
+    m[..., 0, 1] = 2.0 * (xy - wz)
+    m[..., 0, 2] = 2.0 * (xz + wy)
+    m[..., 1, 0] = 2.0 * (xy + wz)
+    m[..., 1, 1] = 1.0 - 2.0 * (xx + zz)
+    m[..., 1, 2] = 2.0 * (yz - wx)
+    m[..., 2, 0] = 2.0 * (xz - wy)
+    m[..., 2, 1] = 2.0 * (yz + wx)
+    m[..., 2, 2] = 1.0 - 2.0 * (xx + yy)
+    return m
+
+
+def axis_angle_matrices(axis, angle):
+    """Rotation matrices ``(..., 3, 3)`` by ``angle (...)`` rad about unit ``axis (..., 3)``
+    (Rodrigues)."""
+    axis = np.asarray(axis, dtype=np.float64)
+    c, s = np.cos(angle)[..., None, None], np.sin(angle)[..., None, None]
+    x, y, z = axis[..., 0], axis[..., 1], axis[..., 2]
+    k = np.zeros(axis.shape[:-1] + (3, 3))
+    k[..., 0, 1], k[..., 0, 2], k[..., 1, 2] = -z, y, -x
+    k[..., 1, 0], k[..., 2, 0], k[..., 2, 1] = z, -y, x
+    outer = axis[..., :, None] * axis[..., None, :]
+    return c * np.eye(3) + s * k + (1.0 - c) * outer
+
+
+def _transposed(m):
+    return np.swapaxes(m, -1, -2)
+
+
+def _cross(u, v):
+    """Row-wise cross product of ``u, v (m, 3)`` (numpy's ``cross`` costs more per call)."""
+    return np.stack([u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1],
+                     u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2],
+                     u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]], axis=1)
+
+
+def _norms(v):
+    return np.sqrt(np.sum(v * v, axis=-1))
+
+
+def _unit(v, fallback=(1.0, 0.0, 0.0)):
+    """``v (m, 3)`` normalized; rows too short to have a direction take ``fallback``."""
+    norms = _norms(v)[:, None]
+    return np.where(norms > 1e-9, v / np.maximum(norms, 1e-12), fallback)
+
+
+def _angle(u, v):
+    """Angle (rad) between the rows of ``u`` and ``v (m, 3)``."""
+    cos = np.sum(u * v, axis=-1) / np.maximum(_norms(u) * _norms(v), 1e-12)
+    return np.arccos(np.clip(cos, -1.0, 1.0))
