@@ -12,6 +12,9 @@ The public API (what scripts and the Blender add-on use; everything else is inte
   :func:`read_take`, :func:`default_takes` (the embedded CMU takes);
 - methods and models: :data:`METHODS`, :data:`DEFAULT_METHOD`, :func:`create_model`,
   :func:`fit_package`, :class:`ModelPackage`, :func:`save_model`, :func:`load_model`;
+- root motion: :class:`RootMotionSynthesizer` (live, frame by frame), :func:`synthesize_take`
+  and :func:`solve_root_motion` (a whole take), :class:`RootTrack`, :class:`MatchedFrames`,
+  :func:`leg_length` (what root positions scale with);
 - evaluation: :func:`load_split`, :func:`split_take_paths`, :func:`load_test_takes`,
   :func:`simulation_seeds`, :func:`evaluate_packages`, :func:`format_comparison`,
   :func:`markdown_table`;
@@ -39,6 +42,9 @@ _EXPORTS = {
     "create_model": ".methods.registry",
     "fit_package": ".training.fit",
     "ModelPackage": ".modelfile", "save_model": ".modelfile", "load_model": ".modelfile",
+    "RootMotionSynthesizer": ".root_motion", "synthesize_take": ".root_motion",
+    "solve_root_motion": ".root_motion", "RootTrack": ".root_motion",
+    "MatchedFrames": ".root_motion", "leg_length": ".leg_ik",
     "load_split": ".evaluation.takes", "split_take_paths": ".evaluation.takes",
     "load_test_takes": ".evaluation.takes",
     "evaluate_packages": ".evaluation.runner", "simulation_seeds": ".evaluation.runner",

@@ -18,6 +18,9 @@ Per take, in the order of the sorted inputs:
 3. The pose ``motion.resample(fps).pose_vectors(joint_names)``.
 4. Outliers in ``c`` are replaced by ``cleaning.clean_outliers``; the count is kept in
    ``metadata["takes"][i]["outliers_replaced"]``.
+5. The subject's leg length (thigh plus shin of the take's own skeleton, m:
+   :func:`~.leg_ik.leg_length`) is kept in ``metadata["takes"][i]["leg_length_m"]``: root
+   motion is learned in leg lengths (:mod:`.root_features`), so subjects of any size mix.
 """
 
 from dataclasses import dataclass
@@ -40,6 +43,7 @@ from .sensing.catalogue import (DEFAULT_TRAINING_SIMULATION, TRAINING_SIMULATION
                                  simulation_named)
 from .skeleton import default_joint_set
 from .sync import align_by_strike
+from .leg_ik import leg_length
 
 BVH_PATTERNS = ("*.bvh", "*.bvh.gz", "*.bvh.xz")
 #: T-pose rule of :func:`has_tpose_frame`: minimum jump (degrees, mean over joints) and ratio
@@ -217,7 +221,8 @@ def _build_take(path, motion, layout, joint_names, fps, take_seed, strike_joint,
         raise DatabaseError(f"{recording or path}: sensor frames cannot be cleaned: {error}") \
             from error
     meta.update(name=take_stem(path.name), source=str(path), frames=resampled.n_frames,
-                outliers_replaced=int(cleaned.count))
+                outliers_replaced=int(cleaned.count),
+                leg_length_m=round(leg_length(motion.skeleton), 6))
     arrays = (
         np.asarray(cleaned.frames, dtype=np.float32),
         resampled.pose_vectors(joint_names),

@@ -128,9 +128,9 @@ class Legs:
         positions = np.zeros(rotations.shape[:2] + (3,))
         for rows in self.levels:
             parents = self.parents[rows]
-            positions[:, rows] = positions[:, parents] + np.einsum(
-                "nrij,rj->nri", rotations[:, parents], self.offsets[rows])
-            rotations[:, rows] = rotations[:, parents] @ rotations[:, rows]
+            positions[:, rows] = positions[:, parents] + turn(rotations[:, parents],
+                                                              self.offsets[rows])
+            rotations[:, rows] = compose(rotations[:, parents], rotations[:, rows])
         return positions, rotations
 
     def reach(self, poses, positions, rotations, targets, active):
@@ -156,24 +156,24 @@ class Legs:
         forward = rotations[frames, upleg, :, 2]  # a straight leg bends about the thigh's +Z
         bend_axis = _unit(_cross(c - a, b - a), _unit(_cross(c - a, forward)))
         bend = axis_angle_matrices(bend_axis, bend_to - bend_now)
-        flex = bend @ axis_angle_matrices(bend_axis, knee_to - knee_now)
-        bent = a + np.einsum("nij,nj->ni", bend, b - a) + np.einsum("nij,nj->ni", flex, c - b)
+        flex = compose(bend, axis_angle_matrices(bend_axis, knee_to - knee_now))
+        bent = a + turn(bend, b - a) + turn(flex, c - b)
         swing = axis_angle_matrices(_unit(_cross(bent - a, t - a), bend_axis),
                                     _angle(bent - a, t - a))
-        thigh_world = swing @ bend @ rotations[frames, upleg]
-        knee_world = swing @ flex @ rotations[frames, knee]
+        thigh_world = compose(compose(swing, bend), rotations[frames, upleg])
+        knee_world = compose(compose(swing, flex), rotations[frames, knee])
         foot_world = rotations[frames, foot]
         parent_world = rotations[frames, self.parents[upleg]]
-        locals_ = np.stack([_transposed(parent_world) @ thigh_world,
-                            _transposed(thigh_world) @ knee_world,
-                            _transposed(knee_world) @ foot_world], axis=1)
+        locals_ = np.stack([compose(_transposed(parent_world), thigh_world),
+                            compose(_transposed(thigh_world), knee_world),
+                            compose(_transposed(knee_world), foot_world)], axis=1)
         quaternions = quat.align_to(quat.from_matrix(locals_), self._pose_quaternions(
             poses, frames, np.stack([upleg, knee, foot], axis=1)))
         for k, rows in enumerate((upleg, knee, foot)):
             columns = 4 * self.columns[rows, None] + np.arange(4)
             poses[frames[:, None], columns] = quaternions[:, k]
-        new_knee = a + np.einsum("nij,nj->ni", thigh_world, self.offsets[knee])
-        new_ankle = new_knee + np.einsum("nij,nj->ni", knee_world, self.offsets[foot])
+        new_knee = a + turn(thigh_world, self.offsets[knee])
+        new_ankle = new_knee + turn(knee_world, self.offsets[foot])
         toes = self.points[2 * legs + 1]
         with_toe = toes != foot
         positions[frames[with_toe], toes[with_toe]] += (new_ankle - c)[with_toe]
@@ -204,6 +204,17 @@ def matrices(q):
     m[..., 2, 1] = 2.0 * (yz + wx)
     m[..., 2, 2] = 1.0 - 2.0 * (xx + yy)
     return m
+
+
+def turn(m, v):
+    """``m (..., 3, 3) @ v (..., 3)`` -> ``(..., 3)``, summed in a fixed order (a row gets the
+    same numbers alone or in a batch)."""
+    return (m * np.asarray(v)[..., None, :]).sum(axis=-1)
+
+
+def compose(a, b):
+    """``a (..., 3, 3) @ b (..., 3, 3)``, summed in a fixed order (see :func:`turn`)."""
+    return (a[..., :, :, None] * b[..., None, :, :]).sum(axis=-2)
 
 
 def axis_angle_matrices(axis, angle):

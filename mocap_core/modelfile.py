@@ -14,7 +14,11 @@ File format (``.npz`` written by :func:`save_model`, read with ``allow_pickle=Fa
   before anything is allocated from it;
 - ``skeleton/parents`` (J,) int, ``skeleton/offsets`` (J, 3) float64 m,
   ``skeleton/end_site_joints`` (E,) int, ``skeleton/end_site_offsets`` (E, 3) float64 m;
-- ``rest_root_position`` (3,) float64 m: where synthesized motion puts the root.
+- ``rest_root_position`` (3,) float64 m: where synthesized motion of a method without root
+  motion puts the root;
+- ``foot_heights`` (4,) float64, absent when unknown (training data without legs): the
+  standing height above the floor of the left foot, left toe, right foot and right toe joints,
+  in leg lengths (:func:`~mocap_core.root_features.root_features`).
 
 Loading needs numpy only. Every problem raises :class:`~mocap_core.errors.ModelFileError` naming
 the file and the field.
@@ -38,8 +42,9 @@ from .skeleton import Skeleton
 
 FORMAT = "mocap-model"
 #: 2: models know their context, time parameters in seconds, arrays checked by schema; 3: the
-#: matchers' inverted-list index, poses in float16, take lengths stored once per model.
-VERSION = 3
+#: matchers' inverted-list index, poses in float16, take lengths stored once per model; 4: the
+#: matchers' root motion per database row (``root_motion``, ``foot_heights``).
+VERSION = 4
 
 #: What a model file is called in error messages.
 NOUN = "model file"
@@ -57,8 +62,9 @@ class ModelPackage:
     ``joint_names``: the K joints of the model's pose vectors ``(4K,)``; ``layout``: the
     :class:`~mocap_core.sensing.layout.SensorLayout` of its sensor frames; ``fps``: frame rate
     (Hz) of the training data (joint names, layout names and fps are the model's context);
-    ``rest_root_position (3,) m``: root position for synthesized motion; ``metadata``: JSON-able
-    training metadata.
+    ``rest_root_position (3,) m``: root position for synthesized motion that stays in place;
+    ``metadata``: JSON-able training metadata; ``foot_heights (4,)`` leg lengths or None: the
+    floor's geometry (see the module docstring).
     """
 
     model: object
@@ -68,6 +74,7 @@ class ModelPackage:
     fps: float
     rest_root_position: np.ndarray
     metadata: dict = field(default_factory=dict)
+    foot_heights: np.ndarray = None
 
     @property
     def method(self):
@@ -99,6 +106,8 @@ def save_model(path, package):
         "rest_root_position": np.asarray(package.rest_root_position,
                                          dtype=np.float64).reshape(3),
     }
+    if package.foot_heights is not None:
+        arrays["foot_heights"] = np.asarray(package.foot_heights, dtype=np.float64).reshape(4)
     arrays.update({_MODEL_PREFIX + name: np.asarray(value)
                    for name, value in model.to_arrays().items()})
     write_npz(path, arrays)
@@ -145,9 +154,12 @@ def load_model(path, layout=None):
             f"{', '.join(package_layout.names)} (in this order), the input has "
             f"{', '.join(layout.names)}")
     rest = read_array(path, arrays, "rest_root_position", "f", (3,), ModelFileError, NOUN)
+    heights = read_array(path, arrays, "foot_heights", "f", (4,), ModelFileError, NOUN) \
+        if "foot_heights" in arrays else None
     return ModelPackage(model=model, skeleton=skeleton, joint_names=joint_names,
                         layout=package_layout, fps=float(fps),
-                        rest_root_position=rest.astype(np.float64), metadata=training)
+                        rest_root_position=rest.astype(np.float64), metadata=training,
+                        foot_heights=None if heights is None else heights.astype(np.float64))
 
 
 def _meta_value(path, meta, key, kind):

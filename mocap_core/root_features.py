@@ -17,16 +17,19 @@ Lengths are in leg lengths (:func:`~mocap_core.leg_ik.leg_length` of the take's 
 people of other sizes mix, and a driven skeleton gets them back in its own metres. The take's
 *ground* is where its feet stand: each foot and toe joint's floor (:func:`~.foot_contacts.
 joint_floors`) less the height that joint stands at above the ground in the whole database
-(:func:`foot_heights`, in leg lengths; the database's ground taken at y = 0, the BVH
-convention, for that one median), the median over the joints. A database whose skeleton has no
-legs has no root features (a model of it stays in place).
+(the *foot heights* of :func:`root_features`, in leg lengths; the database's ground taken at
+y = 0, the BVH convention, for that one median), the median over the joints. A database whose
+skeleton has no legs has no root features (a model of it stays in place).
 """
+
+from dataclasses import dataclass
 
 import numpy as np
 
 from . import quat
 from .foot_contacts import joint_floors, planted
 from .leg_ik import Legs, leg_length
+from .methods.arrays import Array, ArrayError
 
 #: The columns of the per-frame root features, in order.
 ROOT_COLUMNS = ("height", "side", "forward", "yaw_rate",
@@ -34,6 +37,42 @@ ROOT_COLUMNS = ("height", "side", "forward", "yaw_rate",
                 "contact_right_toe")
 #: Where the contact labels start among :data:`ROOT_COLUMNS`.
 CONTACT_COLUMN = 4
+#: The learned array of a matcher that holds them (``root_motion_``; no rows for a model fitted
+#: on bare arrays).
+ROOT_ARRAYS = {"root_motion": Array("float16", ("r", len(ROOT_COLUMNS)))}
+
+
+@dataclass(frozen=True)
+class RootData:
+    """What a model knows about root motion: ``features (n, 8) float16``, the
+    :data:`ROOT_COLUMNS` of each database row, and ``foot_heights (4,) float64``
+    (:func:`foot_heights`: the floor's geometry)."""
+
+    features: np.ndarray
+    foot_heights: np.ndarray
+
+
+def database_root(source):
+    """``(root_motion (n, 8) float16, foot_heights (4,) float64)`` of a training ``source``
+    (a :class:`~mocap_core.database.Database`: computed once per database object and kept on
+    it), or ``(no rows, no heights)`` for bare training arrays or a skeleton without legs."""
+    empty = (np.zeros((0, len(ROOT_COLUMNS)), dtype=np.float16), np.zeros(0))
+    if source is None or not hasattr(source, "root_position") or not hasattr(source, "skeleton"):
+        return empty
+    cached = source.__dict__.get("_database_root")
+    if cached is not None and cached[0] is source.q and cached[1] is source.root_position:
+        return cached[2]
+    features, heights = root_features(source)
+    arrays = empty if features is None else (features.astype(np.float16), heights)
+    source.__dict__["_database_root"] = (source.q, source.root_position, arrays)
+    return arrays
+
+
+def check_root_rows(features, n):
+    """:class:`~.methods.arrays.ArrayError` unless ``features`` has no rows or one per
+    database row (``n``)."""
+    if len(features) not in (0, n):
+        raise ArrayError("root_motion", f"{len(features)} rows, the database has {n}")
 
 
 def headings(root_rotations):
@@ -85,21 +124,11 @@ def _take_points(legs, q, root, scale):
     return root[:, None, :] + scale * positions[:, legs.points]
 
 
-def foot_heights(database):
-    """``(4,)`` the height (leg lengths) the contact points stand at above the ground: per
-    point the median over the takes of its floor above y = 0, in the take's leg lengths; None
-    when the skeleton has no legs."""
-    return _features(database)[1]
-
-
 def root_features(database):
     """``(n, 8) float32`` the :data:`ROOT_COLUMNS` of every database frame, and ``(4,)
-    float64`` the contact points' heights above the ground (:func:`foot_heights`); ``(None,
-    None)`` when the skeleton has no legs."""
-    return _features(database)
-
-
-def _features(database):
+    float64`` the *foot heights*: the height each contact point (left foot, left toe, right
+    foot, right toe joint) stands at above the ground, in leg lengths (per point the median over
+    the takes of its floor above y = 0); ``(None, None)`` when the skeleton has no legs."""
     try:
         legs = Legs(database.skeleton, database.joint_names)
     except ValueError:
@@ -107,12 +136,11 @@ def _features(database):
     q = np.asarray(database.q, dtype=np.float64)
     roots = np.asarray(database.root_position, dtype=np.float64)
     lengths = take_leg_lengths(database)
-    scales = lengths / legs.length
     slices = [database.take_slice(i) for i in range(database.n_takes)]
-    positions = [_take_points(legs, q[s], roots[s], scale)
-                 for s, scale in zip(slices, scales)]
+    positions = [_take_points(legs, q[s], roots[s], length / legs.length)
+                 for s, length in zip(slices, lengths)]
     floors = np.array([joint_floors(p[..., 1]) for p in positions])  # (T, 4) m
-    heights = np.median(floors / lengths[:, None], axis=0)  # leg lengths above y = 0
+    heights = np.median(floors / lengths[:, None], axis=0)
     out = np.zeros((len(q), len(ROOT_COLUMNS)), dtype=np.float32)
     root_column = _root_column(database)
     for s, take_points, take_floors, length in zip(slices, positions, floors, lengths):

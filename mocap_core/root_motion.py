@@ -1,6 +1,42 @@
 """Root motion: where the synthesized body goes, from the database frames the matchers matched.
 
-Prototype; see docs/root-motion.md for the description.
+The matchers (``match``, ``parts``, ``guided``) blend, every frame, the poses of database rows;
+those rows also know how the captured root moved then (:mod:`.root_features`: its height above
+the ground, its horizontal velocity and turning rate in its own heading frame, which foot and
+toe joints were planted). :class:`RootSolver` turns those rows and the synthesized poses into a
+root trajectory and planted feet on a driven skeleton:
+
+1. **Inputs**: the rows' features blended with the blend's own weights: the velocity and the
+   turning from the trunk's rows, the height and the contact labels from the limbs' (the legs'
+   part of ``parts`` and ``guided``: their rows are the ones the shown legs come from);
+   lengths (leg lengths in the database) become metres of the driven skeleton
+   (:func:`~.leg_ik.leg_length`).
+2. **Heading**: the turning integrated from 0 (facing +Z, the heading-free root of ``guided``);
+   the root joint's heading in the pose is replaced by it.
+3. **Contacts**, per foot, from its contact probability (the larger of its foot and toe
+   labels): the foot is planted from :attr:`RootSettings.contact_on` on, with hysteresis
+   (live), or over a centred window with short gaps and contacts dropped (offline,
+   :func:`~.foot_contacts.offline_contacts`).
+4. **Horizontal root**: while a foot is planted, the root moves so that the foot's pivot (its
+   foot or toe joint, whichever label is higher) keeps its place (the mean over the planted
+   feet); otherwise by the matched velocity. The track starts at the origin.
+5. **Height**: while a foot is planted, the root stands so that the planted pivots are on their
+   floors (y = 0 plus the joint's standing height, :attr:`RootSolver.floors`); in the air, the
+   matched height plus the offset of the last contact, fading with a half-life of
+   :attr:`RootSettings.airborne_half_life`.
+6. **Feet**: a planted foot's pivot is locked where it landed (at its floor height), re-locked
+   where it is when it rolls onto its other joint; two-bone leg IK (:meth:`.leg_ik.Legs.reach`)
+   puts the ankle where the lock needs it, the foot keeping its orientation; a released foot's
+   correction fades (:attr:`RootSettings.release_half_life`), and no foot joint goes below its
+   floor.
+
+Everything but the contact decision is the same live and offline: offline the velocity, turning
+and height are first smoothed with a zero-phase Gaussian and the contacts decided over a centred
+window. The solver works on blocks of frames and carries its state from block to block; every
+computation is row by row or a running sum, so a take solved as one block gives bit for bit
+what the frames give one at a time (:class:`RootMotionSynthesizer`'s ``step`` against ``run``).
+The floor is y = 0 for the driven skeleton; in-place output keeps x = z = 0 (the feet then slide
+back at the travel speed, as in a treadmill clip). Runtime numpy only.
 """
 
 from dataclasses import dataclass
@@ -9,47 +45,78 @@ import numpy as np
 
 from . import quat
 from .foot_contacts import offline_contacts
-from .leg_ik import Legs
-from .root_features import CONTACT_COLUMN, from_heading_frame, headings, yaw
+from .leg_ik import Legs, leg_length
+from .root_features import CONTACT_COLUMN, RootData, from_heading_frame, headings, yaw
+
+
+@dataclass(frozen=True)
+class RootSettings:
+    """The root solver's parameters (chosen on the validation takes, docs/root-motion.md).
+
+    ``contact_on``/``contact_off``: the contact probability from which a foot is planted, under
+    which it is released; ``airborne_half_life``
+    (s): how fast the height offset of the last contact fades in the air; ``release_half_life``
+    (s): how fast a released foot's IK correction fades; ``offline_window`` (s): the centred
+    window of the offline contact decision; ``offline_smoothing`` (s): the standard deviation of
+    the offline zero-phase smoothing of velocity, turning and height."""
+
+    contact_on: float = 0.2
+    contact_off: float = 0.2
+    airborne_half_life: float = 0.2
+    release_half_life: float = 0.08
+    offline_window: float = 0.1
+    offline_smoothing: float = 0.05
 
 
 @dataclass
-class RootSettings:
-    """The root solver's parameters (chosen on the validation takes)."""
+class MatchedFrames:
+    """One matcher part's blends over ``n`` frames: ``rows (n, m) int64`` the database rows
+    shown (``lead`` on) and ``weights (n, m) float64`` their normalized blend weights (each row
+    sums to 1; unused slots: row 0, weight 0)."""
 
-    contact_on: float = 0.2          # a foot is held (IK lock) from this probability on
-    contact_off: float = 0.2
-    step_on: float = 0.5             # ... and carries the root from this one on
-    step_off: float = 0.5
-    height_from: str = "contacts"    # the feet that set the root height: contacts or steps
-    airborne_half_life: float = 0.1  # s: the offset from the matched height fades
-    release_half_life: float = 0.08  # s: a released foot's IK correction fades
-    velocity_part: int = -1          # which part's rows give the velocity (-1: the last)
-    contact_part: int = -1
-    height_part: int = 0
-    turning_part: int = 0
-    contact_mode: str = "max"        # per foot: max or mean of its foot and toe labels
-    offline_window: float = 0.1      # s: centred window of the offline contact decision
-    offline_smoothing: float = 0.05  # s: zero-phase smoothing of velocity and turning
-    lock_feet: bool = True
-    free_share: float = 0.0          # share of the matched velocity in a planted frame's step
+    rows: np.ndarray
+    weights: np.ndarray
+
+    @classmethod
+    def of_blends(cls, blends, width):
+        """The MatchedFrames of ``blends`` [(rows (m,), weights (m,))] per frame, ``width``
+        slots each (a matcher's ``n_blend``)."""
+        rows = np.zeros((len(blends), width), dtype=np.int64)
+        weights = np.zeros((len(blends), width))
+        for t, (frame_rows, frame_weights) in enumerate(blends):
+            rows[t, :len(frame_rows)] = frame_rows
+            weights[t, :len(frame_weights)] = frame_weights
+        return cls(rows, weights)
 
 
 @dataclass
 class RootTrack:
-    """A take's root motion: ``poses (n, 4K)``, ``root_positions (n, 3) m``, ``contacts (n, 2)
-    bool``."""
+    """A take's motion with its root: ``poses (n, 4K) float64`` (the root's heading and the
+    legs' IK applied), ``root_positions (n, 3) float64`` m (Y up, floor y = 0), ``contacts
+    (n, 2) bool`` (left, right foot planted) and ``synthesized (n, 4K)``: the poses as the
+    synthesizer gave them (None when not kept)."""
 
     poses: np.ndarray
     root_positions: np.ndarray
+    contacts: np.ndarray
+    synthesized: np.ndarray = None
+
+
+@dataclass
+class RootFrame:
+    """One frame of a :class:`RootTrack`: ``pose (4K,)``, ``root_position (3,)`` m,
+    ``contacts (2,) bool``."""
+
+    pose: np.ndarray
+    root_position: np.ndarray
     contacts: np.ndarray
 
 
 @dataclass
 class Inputs:
-    """Blended per-frame inputs of a block: ``velocity (n, 2)`` m/s (side, forward) in the
-    heading frame, ``turning (n,)`` rad/s, ``height (n,)`` m, ``labels (n, 2, 2)`` contact
-    labels (foot, toe) per foot."""
+    """A block's blended inputs: ``velocity (n, 2)`` m/s (side, forward) in the heading frame,
+    ``turning (n,)`` rad/s, ``height (n,)`` m, ``labels (n, 2, 2)`` contact labels (foot, toe)
+    of each foot."""
 
     velocity: np.ndarray
     turning: np.ndarray
@@ -58,153 +125,138 @@ class Inputs:
 
 
 class TrackState:
-    """What the solver carries from one block of frames to the next."""
+    """What the solver carries from a block of frames to the next (see :class:`RootSolver`)."""
 
     def __init__(self):
         self.frame = 0
         self.heading = 0.0
         self.horizontal = np.zeros(2)
-        self.rel = None            # (2, 2, 3) last frame's contact points about the root
+        self.rel = None  # (2, 2, 3) the last frame's contact points about the root
         self.planted = np.zeros(2, dtype=bool)
-        self.pivot = np.zeros(2, dtype=np.int64)
+        self.pivot = np.zeros(2, dtype=np.int64)  # 0: the foot joint, 1: the toe
         self.locks = np.zeros((2, 3))
-        self.released = np.zeros((2, 3))   # IK correction at the last planted frame
+        self.released = np.zeros((2, 3))  # each foot's IK correction at its last planted frame
         self.since_release = np.zeros(2, dtype=np.int64)
-        self.offset = 0.0          # root height offset at the last planted frame
+        self.offset = 0.0  # the root's height above the matched height at the last contact
         self.since_contact = 0
-        self.switch = np.zeros((2, 2), dtype=bool)  # (held, stepping) per foot
-        self.stepping = np.zeros(2, dtype=bool)
 
 
 class RootSolver:
-    """Root motion of one synthesized track (see the module docstring)."""
+    """Root motion of one track on a driven skeleton (see the module docstring).
 
-    def __init__(self, features, point_heights, skeleton, joint_names, fps, root_column,
-                 in_place=False, settings=None):
-        self.features = features
+    ``data``: the model's :class:`~.root_features.RootData`; ``skeleton``: the driven
+    :class:`~.skeleton.Skeleton` (ValueError without two legs); ``joint_names``: the K joints
+    of the poses; ``fps``: their rate (Hz); ``in_place``: keep x = z = 0; ``settings``: a
+    :class:`RootSettings`. ``floors (2, 2)`` m: the standing height of each foot's foot and toe
+    joints on this skeleton (the floor is y = 0).
+    """
+
+    def __init__(self, data, skeleton, joint_names, fps, in_place=False, settings=None):
+        self.data = data
         self.settings = settings or RootSettings()
         self.legs = Legs(skeleton, joint_names)
-        self.length = self.legs.length
-        self.floors = np.asarray(point_heights, dtype=np.float64).reshape(2, 2) * self.length
+        self.floors = np.asarray(data.foot_heights, dtype=np.float64).reshape(2, 2) * \
+            self.legs.length
         self.fps = float(fps)
-        self.root_column = root_column
+        names = list(joint_names)
+        self.root_column = names.index(skeleton.names[0]) if skeleton.names[0] in names else None
         self.in_place = bool(in_place)
-        s = self.settings
-        self.airborne = 0.5 ** (1.0 / (s.airborne_half_life * self.fps))
-        self.release = 0.5 ** (1.0 / (s.release_half_life * self.fps))
+        self.airborne = 0.5 ** (1.0 / (self.settings.airborne_half_life * self.fps))
+        self.release = 0.5 ** (1.0 / (self.settings.release_half_life * self.fps))
         self.reset()
 
     def reset(self):
+        """A new track: at the origin, facing +Z, every foot free."""
         self.state = TrackState()
 
-    # ------------------------------------------------------------------ stages
+    # ------------------------------------------------------------------------ inputs
     def inputs(self, matched):
-        """:class:`Inputs` of ``matched`` [(rows (n, m), weights (n, m))] per part."""
-        s = self.settings
+        """:class:`Inputs` of ``matched``: one :class:`MatchedFrames` per matcher part, the
+        trunk first."""
+        trunk, limbs = matched[0], matched[1:] or matched[:1]
+        features = self.data.features
+        length = self.legs.length
 
-        def blend(part, columns):
-            rows, weights = matched[part]
-            values = self.features[rows][..., columns].astype(np.float64)
-            return np.einsum("nm,nm...->n...", weights, values)
+        def blend(part):
+            values = features[part.rows].astype(np.float64)  # (n, m, 8)
+            return (part.weights[..., None] * values).sum(axis=1)  # in slot order, row by row
 
-        n = len(matched[0][0])
-        labels = blend(s.contact_part, slice(CONTACT_COLUMN, CONTACT_COLUMN + 4))
-        return Inputs(blend(s.velocity_part, slice(1, 3)) * self.length,
-                      blend(s.turning_part, 3), blend(s.height_part, 0) * self.length,
-                      labels.reshape(n, 2, 2))
+        whole = blend(trunk)
+        limb = sum(blend(part) for part in limbs) / len(limbs)
+        return Inputs(whole[:, 1:3] * length, whole[:, 3], limb[:, 0] * length,
+                      limb[:, CONTACT_COLUMN:CONTACT_COLUMN + 4].reshape(-1, 2, 2))
 
     def smoothed(self, inputs):
-        """Offline: velocity, turning and height smoothed with a zero-phase Gaussian."""
+        """Offline: the velocity, turning and height smoothed by a zero-phase Gaussian of
+        ``offline_smoothing`` s."""
         sigma = self.settings.offline_smoothing * self.fps
-        return Inputs(_zero_phase(inputs.velocity, sigma),
-                      _zero_phase(inputs.turning[:, None], sigma)[:, 0],
-                      _zero_phase(inputs.height[:, None], sigma)[:, 0], inputs.labels)
+        return Inputs(zero_phase(inputs.velocity, sigma), zero_phase(inputs.turning, sigma),
+                      zero_phase(inputs.height, sigma), inputs.labels)
 
-    def probabilities(self, inputs):
-        labels = inputs.labels
-        return labels.max(axis=2) if self.settings.contact_mode == "max" else labels.mean(axis=2)
+    @staticmethod
+    def probabilities(inputs):
+        """``(n, 2)`` each foot's contact probability: the larger of its foot and toe labels."""
+        return inputs.labels.max(axis=2)
 
     def causal_contacts(self, inputs):
-        """Hysteresis over the block's contact probabilities -> ``(n, 2, 2)`` bool, per foot
-        held (IK lock) and stepping (carrying the root) (carries the switch state)."""
-        p = self.probabilities(inputs)[:, :, None]
+        """``(n, 2) bool`` per frame, each foot planted or not, with hysteresis (the switch
+        carried from block to block)."""
+        p = self.probabilities(inputs)
         s = self.settings
-        on = np.array([s.contact_on, s.step_on])
-        off = np.array([s.contact_off, s.step_off])
-        out = np.empty(p.shape[:2] + (2,), dtype=bool)
-        state = self.state.switch
+        out = np.empty(p.shape, dtype=bool)
+        planted = self.state.planted
         for t in range(len(p)):
-            state = np.where(state, p[t] >= off, p[t] >= on)
-            out[t] = state
-        self.state.switch = state
+            planted = np.where(planted, p[t] >= s.contact_off, p[t] >= s.contact_on)
+            out[t] = planted
         return out
 
     def offline_contacts(self, inputs):
-        """Offline contact decisions ``(n, 2, 2)`` (see :meth:`causal_contacts`): a centred
-        window."""
-        p = self.probabilities(inputs)
+        """``(n, 2) bool`` (see :meth:`causal_contacts`) decided over centred windows."""
         s = self.settings
-        return np.stack([offline_contacts(p, self.fps, s.offline_window, threshold=threshold)
-                         for threshold in (s.contact_on, s.step_on)], axis=2)
+        return offline_contacts(self.probabilities(inputs), self.fps, s.offline_window,
+                                threshold=s.contact_on)
 
-    def solve(self, poses, inputs, decisions):
-        """The block's root motion: ``poses (n, 4K)``, its :class:`Inputs`, ``decisions (n, 2,
-        2)`` bool (held, stepping) -> :class:`RootTrack` (continues the carried state)."""
+    # ------------------------------------------------------------------------ the solve
+    def solve(self, poses, inputs, planted):
+        """A block's root motion: ``poses (n, 4K)``, its :class:`Inputs` and ``planted (n, 2)``
+        bool -> :class:`RootTrack` (continues the carried state)."""
         state, n, dt = self.state, len(poses), 1.0 / self.fps
-        contacts, stepping = decisions[..., 0], decisions[..., 1]
-        steps = inputs.turning * dt
-        if state.frame == 0:
-            steps = steps.copy()
-            steps[0] = 0.0
-        heading = state.heading + np.cumsum(steps)
+        first = state.frame == 0
+        heading = _running(state.heading, _from_second(inputs.turning * dt, first))
         poses = self.turned(np.array(poses, dtype=np.float64), heading)
         positions, rotations = self.legs.kinematics(poses)
         rel = positions[:, self.legs.points].reshape(n, 2, 2, 3)
-        pivot = (inputs.labels[..., 1] > inputs.labels[..., 0]).astype(np.int64)  # (n, 2)
-        prev_rel = np.concatenate([(rel[:1] if state.rel is None else state.rel[None]), rel[:-1]])
-        kept = stepping & np.concatenate([state.stepping[None], stepping[:-1]])
-        feet = np.arange(2)
-        frames = np.arange(n)[:, None]
-        here = rel[frames, feet, pivot]                 # (n, 2, 3)
-        there = prev_rel[frames, feet, pivot]
-        moved = -(here - there)[..., [0, 2]]            # (n, 2, 2) root step keeping the pivot
+        pivot = (inputs.labels[..., 1] > inputs.labels[..., 0]).astype(np.int64)
+        here = np.take_along_axis(rel, pivot[..., None, None], axis=2)[:, :, 0]  # (n, 2, 3)
+        before = np.concatenate([(rel if state.rel is None else state.rel[None])[:1], rel[:-1]])
+        there = np.take_along_axis(before, pivot[..., None, None], axis=2)[:, :, 0]
+        kept = planted & np.concatenate([state.planted[None], planted[:-1]])  # now and before
         count = kept.sum(axis=1)
-        free = from_heading_frame(inputs.velocity, heading) * dt
-        if state.frame == 0:
-            free = free.copy()
-            free[0] = 0.0
-        locked_step = np.where(count[:, None] > 0, (moved * kept[..., None]).sum(axis=1)
-                               / np.maximum(count, 1)[:, None], 0.0)
-        share = self.settings.free_share
-        step = np.where((count > 0)[:, None], (1.0 - share) * locked_step + share * free, free)
-        horizontal = state.horizontal + np.cumsum(step, axis=0)
-        height = self._heights(inputs.height, here, pivot,
-                               contacts if self.settings.height_from == "contacts" else stepping)
-        root = np.concatenate([horizontal[:, :1], height[:, None], horizontal[:, 1:]], axis=1)
-        targets, active = self._targets(root, rel, pivot, contacts)
-        world = positions + root[:, None, :]
-        if self.settings.lock_feet:
-            self.legs.reach(poses, world, rotations, targets, active)
+        locked = -((here - there)[..., [0, 2]] * kept[..., None]).sum(axis=1) / np.maximum(
+            count, 1)[:, None]
+        free = _from_second(from_heading_frame(inputs.velocity, heading) * dt, first)
+        horizontal = _running(state.horizontal, np.where((count > 0)[:, None], locked, free))
+        height = self._heights(inputs.height, here, pivot, planted)
+        root = np.stack([horizontal[:, 0], height, horizontal[:, 1]], axis=1)
+        targets, active = self._targets(root, rel, pivot, planted)
+        self.legs.reach(poses, positions + root[:, None, :], rotations, targets, active)
         state.frame += n
         state.heading = float(heading[-1])
         state.horizontal = horizontal[-1].copy()
         state.rel = rel[-1].copy()
-        state.stepping = stepping[-1].copy()
-        out = root.copy()
         if self.in_place:
-            out[:, [0, 2]] = 0.0
-        return RootTrack(poses, out, contacts.copy())
+            root[:, [0, 2]] = 0.0
+        return RootTrack(poses, root, planted.copy())
 
-    def _heights(self, matched, here, pivot, contacts):
-        """Root heights (n,) m: planted feet on their floors, else the matched height plus the
-        offset of the last contact, fading."""
+    def _heights(self, matched, here, pivot, planted):
+        """Root heights ``(n,)`` m: the planted pivots on their floors (their mean), else the
+        matched height plus the fading offset of the last contact."""
         state = self.state
-        floors = self.floors[np.arange(2), pivot]            # (n, 2)
-        from_feet = floors - here[..., 1]                    # (n, 2)
-        count = contacts.sum(axis=1)
-        feet = (from_feet * contacts).sum(axis=1) / np.maximum(count, 1)
+        floors = self.floors[np.arange(2)[None, :], pivot]  # (n, 2)
+        count = planted.sum(axis=1)
+        feet = ((floors - here[..., 1]) * planted).sum(axis=1) / np.maximum(count, 1)
         out = np.empty(len(matched))
-        for t in range(len(matched)):  # scalars: the offset and the frames since a contact
+        for t in range(len(matched)):
             if count[t]:
                 state.offset = float(feet[t] - matched[t])
                 state.since_contact = 0
@@ -214,72 +266,230 @@ class RootSolver:
                 out[t] = matched[t] + state.offset * self.airborne ** state.since_contact
         return out
 
-    def _targets(self, root, rel, pivot, contacts):
-        """Ankle targets ``(n, 2, 3)`` and where IK acts ``(n, 2)``: planted feet on their
-        locks, released feet's corrections fading, no foot point below its floor."""
+    def _targets(self, root, rel, pivot, planted):
+        """The ankles' IK targets ``(n, 2, 3)`` m and where IK acts ``(n, 2) bool``: planted
+        feet on their locks, released feet's corrections fading, no foot or toe joint below its
+        floor (the planted state carried, updated frame by frame)."""
         state, n = self.state, len(root)
-        targets = root[:, None, :] + rel[:, :, 0]
+        ankles = root[:, None, :] + rel[:, :, 0]
+        targets = ankles.copy()
         active = np.zeros((n, 2), dtype=bool)
         for t in range(n):
             for f in range(2):
                 p = pivot[t, f]
-                ankle = targets[t, f].copy()
-                if contacts[t, f]:
-                    if not state.planted[f]:  # lands where it is
-                        point = root[t] + rel[t, f, p]
-                        state.locks[f] = [point[0], self.floors[f, p], point[2]]
-                    elif p != state.pivot[f]:  # rolls onto its other point, where that is
-                        point = state.locks[f] + rel[t, f, p] - rel[t, f, state.pivot[f]]
-                        state.locks[f] = [point[0], self.floors[f, p], point[2]]
-                    state.pivot[f] = p
+                if planted[t, f]:
+                    self._lock(f, p, root[t] + rel[t, f, p], rel[t, f])
                     targets[t, f] = state.locks[f] - (rel[t, f, p] - rel[t, f, 0])
-                    state.released[f] = targets[t, f] - ankle
+                    state.released[f] = targets[t, f] - ankles[t, f]
                     state.since_release[f] = 0
                     active[t, f] = True
                 else:
                     state.since_release[f] += 1
                     fade = self.release ** state.since_release[f]
-                    targets[t, f] = ankle + state.released[f] * fade
+                    targets[t, f] = ankles[t, f] + state.released[f] * fade
                     active[t, f] = fade > 1e-3
+                state.planted[f] = planted[t, f]
                 lowest = min(targets[t, f, 1] + rel[t, f, k, 1] - rel[t, f, 0, 1]
                              - self.floors[f, k] for k in range(2))
                 if lowest < 0.0:
                     targets[t, f, 1] -= lowest
                     active[t, f] = True
-                state.planted[f] = contacts[t, f]
         return targets, active
 
+    def _lock(self, f, p, point, rel):
+        """Lock foot ``f`` on pivot ``p``: where ``point`` (3,) m is when it lands, where the
+        locked pivot puts the new one when it rolls onto its other joint (``rel (2, 3)``: the
+        foot's joints about the root); kept otherwise."""
+        state = self.state
+        if state.planted[f] and p == state.pivot[f]:
+            return
+        if state.planted[f]:
+            point = state.locks[f] + rel[p] - rel[state.pivot[f]]
+        state.locks[f] = (point[0], self.floors[f, p], point[2])
+        state.pivot[f] = p
+
     def turned(self, poses, heading):
-        """``poses (n, 4K)`` with the root's heading replaced by ``heading (n,)`` rad."""
-        if self.root_column is None:
-            return poses
-        columns = slice(4 * self.root_column, 4 * self.root_column + 4)
-        root = poses[:, columns]
-        free = quat.multiply(yaw(-headings(root)), root)
-        poses[:, columns] = quat.multiply(yaw(heading), free)
+        """``poses (n, 4K)`` (changed in place) with the root's heading replaced by ``heading
+        (n,)`` rad."""
+        if self.root_column is not None:
+            columns = slice(4 * self.root_column, 4 * self.root_column + 4)
+            root = poses[:, columns]
+            free = quat.multiply(yaw(-headings(root)), root)
+            poses[:, columns] = quat.multiply(yaw(heading), free)
         return poses
 
 
-def solve_track(solver, poses, matched_parts, offline=False):
-    """Root motion of a whole track: ``matched_parts`` [(rows (n, m), weights (n, m))] per
-    part; offline: zero-phase smoothing and a centred contact decision."""
-    solver.reset()
-    inputs = solver.inputs(matched_parts)
-    if offline:
-        inputs = solver.smoothed(inputs)
-        decisions = solver.offline_contacts(inputs)
-    else:
-        decisions = solver.causal_contacts(inputs)
-    return solver.solve(poses, inputs, decisions)
+def _running(start, steps):
+    """``start + steps[0]``, ``+ steps[1]``, ... along axis 0: the running sums a frame-by-frame
+    loop adds up, in its order."""
+    start = np.asarray(start, dtype=np.float64)
+    return np.cumsum(np.concatenate([start[None], steps]), axis=0)[1:]
 
 
-def _zero_phase(x, sigma):
-    """Gaussian smoothing (sigma frames) along axis 0, edges padded."""
-    if sigma <= 0 or len(x) < 2:
-        return x
+def _from_second(steps, first):
+    """``steps (n, ...)`` with the first set to 0 when the block starts the track (the track
+    starts where it is, the first frame moves nothing)."""
+    if not first:
+        return steps
+    steps = steps.copy()
+    steps[0] = 0.0
+    return steps
+
+
+def zero_phase(values, sigma):
+    """``values (n, ...)`` smoothed along axis 0 by a Gaussian of ``sigma`` frames (edges
+    repeated); unchanged for ``sigma <= 0`` or a single frame."""
+    values = np.asarray(values, dtype=np.float64)
+    if sigma <= 0 or len(values) < 2:
+        return values
     radius = int(3 * sigma) + 1
-    k = np.exp(-0.5 * (np.arange(-radius, radius + 1) / sigma) ** 2)
-    k /= k.sum()
-    padded = np.pad(x, ((radius, radius), (0, 0)), mode="edge")
-    return np.stack([np.convolve(padded[:, i], k, mode="valid") for i in range(x.shape[1])],
-                    axis=1)
+    kernel = np.exp(-0.5 * (np.arange(-radius, radius + 1) / sigma) ** 2)
+    kernel /= kernel.sum()
+    flat = values.reshape(len(values), -1)
+    padded = np.pad(flat, ((radius, radius), (0, 0)), mode="edge")
+    out = np.stack([np.convolve(padded[:, k], kernel, mode="valid")
+                    for k in range(flat.shape[1])], axis=1)
+    return out.reshape(values.shape)
+
+
+# ---------------------------------------------------------------------------- the models
+def root_data_of(package):
+    """The :class:`~.root_features.RootData` of a model package, None for a method without
+    matched database rows or a database without legs (the motion stays in place)."""
+    rows = getattr(package.model, "root_motion", None)
+    features = rows() if rows is not None else None
+    if features is None or package.foot_heights is None:
+        return None
+    return RootData(features, package.foot_heights)
+
+
+def standing_height(package, skeleton):
+    """Where a model without root data keeps the root (m): the package's rest root height
+    scaled to ``skeleton``'s legs."""
+    return float(package.rest_root_position[1]) * leg_length(skeleton) / leg_length(
+        package.skeleton)
+
+
+class RootMotionSynthesizer:
+    """Live synthesis with root motion: the model's synthesizer and a :class:`RootSolver`.
+
+    ``package``: a :class:`~mocap_core.modelfile.ModelPackage`; ``skeleton``: the driven
+    skeleton (None: the model's); ``in_place``: keep x = z = 0; ``settings``: the solver's
+    :class:`RootSettings`; ``options``: the model synthesizer's keywords (``smoothing``, ...). :meth:`step` takes one sensor frame and gives a
+    :class:`RootFrame`; :meth:`run` a whole block, bit for bit the ``step`` loop. A model
+    without matched rows (``lle``, ``pca``, ``knn``, ``wknn``, ``mean``) stays in place: the
+    root at its standing height, no foot planted.
+    """
+
+    def __init__(self, package, skeleton=None, in_place=False, settings=None, **options):
+        self.package = package
+        self.skeleton = package.skeleton if skeleton is None else skeleton
+        self.synthesizer = package.model.synthesizer(**options)
+        self.solver = make_solver(package, self.skeleton, in_place, settings)
+        self._widths = [m.model.n_blend for m in self.matchers()]
+
+    def matchers(self):
+        """The synthesizer's matcher parts (trunk first), ``[]`` for a model without them."""
+        return self.synthesizer.matchers() if self.solver is not None else []
+
+    def reset(self):
+        """A new track from the origin (the synthesizer forgets its past too)."""
+        self.synthesizer.reset()
+        if self.solver is not None:
+            self.solver.reset()
+
+    def step(self, c):
+        """One sensor frame ``c (C,) float32`` g -> :class:`RootFrame`."""
+        pose = self.synthesizer.step(c)[None]
+        matched = [MatchedFrames.of_blends([m.last_blend], width)
+                   for m, width in zip(self.matchers(), self._widths)]
+        track = self._solve(pose, matched, causal=True)
+        return RootFrame(track.poses[0], track.root_positions[0], track.contacts[0])
+
+    def run(self, frames, causal=True):
+        """Sensor frames ``(n, C)`` -> :class:`RootTrack`; ``causal`` (the default) gives bit
+        for bit what :meth:`step` gives frame by frame, else the offline root solve (look-ahead
+        contacts, zero-phase smoothing) over the same poses. Continues the current track."""
+        matchers = self.matchers()
+        for matcher in matchers:
+            matcher.blend_log = []
+        try:
+            poses = self.synthesizer.run(frames)
+            matched = [MatchedFrames.of_blends(m.blend_log, width)
+                       for m, width in zip(matchers, self._widths)]
+        finally:
+            for matcher in matchers:
+                matcher.blend_log = None
+        return self._solve(poses, matched, causal)
+
+    def _solve(self, poses, matched, causal):
+        if self.solver is None:
+            return in_place_track(self.package, poses, self.skeleton)
+        return solve_inputs(self.solver, poses, matched, causal)
+
+
+def solve_inputs(solver, poses, matched, causal):
+    """The :class:`RootTrack` of ``poses (n, 4K)`` and ``matched`` (per part
+    :class:`MatchedFrames`) by ``solver`` (continuing its track when ``causal``)."""
+    inputs = solver.inputs(matched)
+    if causal:
+        track = solver.solve(poses, inputs, solver.causal_contacts(inputs))
+    else:
+        inputs = solver.smoothed(inputs)
+        track = solver.solve(poses, inputs, solver.offline_contacts(inputs))
+    track.synthesized = np.asarray(poses)
+    return track
+
+
+def in_place_track(package, poses, skeleton):
+    """The :class:`RootTrack` of a model without root data: the root at the standing height
+    of ``skeleton`` over the origin, no foot planted, the poses as they are."""
+    root = np.zeros((len(poses), 3))
+    root[:, 1] = standing_height(package, skeleton)
+    poses = np.array(poses, dtype=np.float64)
+    return RootTrack(poses, root, np.zeros((len(poses), 2), dtype=bool), poses)
+
+
+def floors_of(package, skeleton):
+    """``(4,)`` m the standing heights of ``skeleton``'s left foot, left toe, right foot and
+    right toe joints above the floor (y = 0) for ``package``'s training data; None when
+    unknown (a database without legs)."""
+    if package.foot_heights is None:
+        return None
+    return np.asarray(package.foot_heights, dtype=np.float64) * leg_length(skeleton)
+
+
+def solve_root_motion(package, poses, matched, skeleton=None, in_place=False, causal=False,
+                      settings=None):
+    """The root motion of a whole take -> :class:`RootTrack`.
+
+    ``poses (n, 4K)``: the take's synthesized poses; ``matched``: one :class:`MatchedFrames`
+    per matcher part of the model, the trunk first; ``skeleton``: the driven skeleton (None:
+    the model's); ``causal``: the live answer (as :class:`RootMotionSynthesizer` frame by
+    frame), else the offline one (it looks ahead). A model without root data stays in place.
+    """
+    skeleton = package.skeleton if skeleton is None else skeleton
+    solver = make_solver(package, skeleton, in_place, settings)
+    if solver is None:
+        return in_place_track(package, poses, skeleton)
+    return solve_inputs(solver, poses, matched, causal)
+
+
+def make_solver(package, skeleton, in_place=False, settings=None):
+    """The :class:`RootSolver` of ``package``'s model driving ``skeleton``, or None when the
+    model has no root data or the skeleton no legs (the motion then stays in place)."""
+    data = root_data_of(package)
+    if data is None:
+        return None
+    try:
+        return RootSolver(data, skeleton, package.joint_names, package.fps, in_place, settings)
+    except ValueError:
+        return None
+
+
+def synthesize_take(package, frames, skeleton=None, in_place=False, causal=False, **options):
+    """A whole take's motion with its root -> :class:`RootTrack`: sensor ``frames (n, C)`` g
+    through the model's synthesizer (``options``: its keywords), then its root motion
+    (``causal``: the live answer, else the offline root solve)."""
+    live = RootMotionSynthesizer(package, skeleton, in_place, **options)
+    return live.run(frames, causal=causal)

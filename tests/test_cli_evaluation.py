@@ -81,7 +81,10 @@ def test_database_takes_use_their_stored_readings(files, tmp_path, capsys):
     assert status == 0
     report = json.loads(report_path.read_text())
     assert report["method"] == "mean" and report["frames"] == 65
-    assert all(value == pytest.approx(0.0, abs=1e-9) for value in report["spread"].values())
+    # a database take has no captured root: its root metrics are undefined, not spread
+    assert report["root_travel_error_pct"] is None and report["foot_skate_cm_s"] is None
+    assert all(value is None or value == pytest.approx(0.0, abs=1e-9)
+               for value in report["spread"].values())
 
 
 def test_compare_adds_the_mean_baseline_and_uses_the_same_readings(files, tmp_path, capsys):

@@ -26,7 +26,9 @@ def register(subparsers):
                     "BVH takes get sensors simulated with seeds 1001, 1002, ... through a "
                     "perturbed sensor layout (mounts moved 3 cm, turned 5 deg), by the "
                     "project's own simulation or the one --simulation names; database takes "
-                    "use their stored readings.")
+                    "use their stored readings. The synthesized motion, its root solved, drives "
+                    "each BVH take's own skeleton: the root's travel, height and heading and the "
+                    "planted feet's skate and float are measured against the capture.")
     evaluate.add_argument("model", type=Path, metavar="MODEL.npz", help="model file")
     _add_common(evaluate)
     evaluate.set_defaults(func=run_evaluate)
@@ -63,6 +65,8 @@ def _add_common(parser):
     parser.add_argument("--seeds", type=int, default=3, metavar="N",
                         help="number of simulation seeds (1001..1000+N; default 3)")
     parser.add_argument("--json", type=Path, metavar="OUT.json", help="write the report as JSON")
+    parser.add_argument("--in-place", action="store_true",
+                        help="solve the root in place (x = z = 0), as synthesize --in-place")
     parser.add_argument("--plot", type=Path, metavar="OUT.png",
                         help="plot the per-frame error of each method over the first take")
     parser.add_argument("--mounts", type=Path, metavar="MOUNTS.json",
@@ -103,6 +107,7 @@ def _evaluate(packages, labels, args):
     _warn_training_overlap(packages, labels, takes)
     mounts = None if args.mounts is None else Mounts.load(args.mounts, packages[0].layout)
     result = evaluate_packages(packages, takes, seeds, labels=labels, progress=True,
+                               in_place=args.in_place, causal=getattr(args, "causal", False),
                                mounts=mounts, simulation=simulation_named(args.simulation),
                                jobs=args.jobs, scheduler=args.scheduler)
     if args.plot is not None:

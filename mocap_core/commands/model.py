@@ -104,9 +104,11 @@ def _register_synthesize(subparsers):
     parser = subparsers.add_parser(
         "synthesize", help="synthesize a BVH from sensor frames with a model",
         description="Run a model's online synthesizer over sensor frames, frame by frame as in "
-        "live use, and write the motion as BVH on the model's skeleton (root at the model's rest "
-        "position, frame rate of the input). SENSORS is a sensor CSV (columns reordered to the "
-        "model's layout) or a database .npz (all its frames, or one take with --take).",
+        "live use, and write the motion as BVH on the model's skeleton at the frame rate of the "
+        "input, with its root motion (from the origin, floor at y = 0; the matcher methods "
+        "guided, parts and match; the others stay in place). SENSORS is a sensor CSV (columns "
+        "reordered to the model's layout) or a database .npz (all its frames, or one take with "
+        "--take).",
     )
     parser.add_argument("model", type=Path, metavar="MODEL.npz", help="model file")
     parser.add_argument("sensors", type=Path, metavar="SENSORS",
@@ -122,6 +124,9 @@ def _register_synthesize(subparsers):
     parser.add_argument("--mounts", type=Path, metavar="MOUNTS.json",
                         help="sensor mounts from calibrate, applied to the readings first "
                         "(default for a CSV: the take's own, TAKE.mounts.json beside it, if any)")
+    parser.add_argument("--in-place", action="store_true",
+                        help="keep the root over the origin (x = z = 0; its height, the turning "
+                             "and the planted feet are still solved): game clips")
     parser.add_argument("--force", action="store_true", help="overwrite OUT.bvh if it exists")
     parser.set_defaults(func=run_synthesize)
 
@@ -189,6 +194,7 @@ def run_synthesize(args):
     """``synthesize``: sensor CSV or database -> synthesized BVH on the model's skeleton."""
     from ..bvh import write_bvh
     from ..mounts import apply_mounts
+    from ..root_motion import synthesize_take
 
     check_outputs([args.output], [args.model, args.sensors, args.mounts], args.force)
     package, frames, fps, name = _synthesis_input(args)
@@ -202,13 +208,29 @@ def run_synthesize(args):
               f"{package.fps:g} fps", file=sys.stderr)
     mounts, mounts_file = _synthesis_mounts(args, package)
     frames = apply_mounts(frames, package.layout, mounts)
-    synthesizer = package.model.synthesizer(**_synthesis_options(package.model, args))
-    poses = synthesizer.run(frames)
-    motion = posed_motion(package, poses, fps, name)
+    track = synthesize_take(package, frames, in_place=args.in_place,
+                            causal=getattr(args, "causal", False),
+                            **_synthesis_options(package.model, args))
+    motion = posed_motion(package, track.poses, fps, name, track.root_positions)
     write_bvh(args.output, motion)
     print(f"wrote {args.output}: {motion.n_frames} frames at {fps:g} fps, "
           f"{len(package.joint_names)} joints synthesized by {package.method} from {args.sensors}"
-          + (f", mounts from {mounts_file}" if mounts_file else ""))
+          + (f", mounts from {mounts_file}" if mounts_file else "")
+          + f"; {root_summary(package, track)}")
+
+
+def root_summary(package, track):
+    """A few words on a :class:`~mocap_core.root_motion.RootTrack`: how far the root went (m,
+    along its path on the ground), or that the method stays in place."""
+    from ..root_motion import root_data_of
+
+    if root_data_of(package) is None:
+        return f"root in place ({package.method} has no root motion)"
+    steps = np.diff(track.root_positions[:, [0, 2]], axis=0)
+    path = float(np.sqrt((steps ** 2).sum(axis=1)).sum())
+    held = float(track.contacts.any(axis=1).mean()) if len(track.contacts) else 0.0
+    where = "in place" if not path else f"travels {path:.2f} m"
+    return f"root {where}, a foot planted in {100 * held:.0f} % of the frames"
 
 
 def _synthesis_mounts(args, package):
@@ -260,11 +282,13 @@ def _synthesis_options(model, args):
                           f"method {method_of(model)}")
 
 
-def posed_motion(package, poses, fps, name):
+def posed_motion(package, poses, fps, name, root_positions=None):
     """A :class:`~mocap_core.motion.Motion` of the package's skeleton posed by ``poses (n, 4K)``.
 
-    Joints outside the model's ``joint_names`` stay at identity; the root sits at
-    ``package.rest_root_position`` (m) in every frame. Lengths are written in metres.
+    Joints outside the model's ``joint_names`` stay at identity; the root follows
+    ``root_positions (n, 3)`` m (a :class:`~mocap_core.root_motion.RootTrack`'s: floor y = 0),
+    or, None, sits at ``package.rest_root_position`` (m) in every frame. Lengths are written in
+    metres.
     """
     from ..motion import Motion
     from ..quat import identity
@@ -272,5 +296,6 @@ def posed_motion(package, poses, fps, name):
     skeleton = package.skeleton
     rest = np.asarray(package.rest_root_position, dtype=np.float64).reshape(1, 3)
     base = Motion(skeleton, rest, identity((1, skeleton.n_joints)), fps, name=name)
-    return base.with_pose_vectors(package.joint_names, poses,
-                                  root_positions=np.repeat(rest, len(poses), axis=0))
+    if root_positions is None:
+        root_positions = np.repeat(rest, len(poses), axis=0)
+    return base.with_pose_vectors(package.joint_names, poses, root_positions=root_positions)

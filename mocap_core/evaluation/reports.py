@@ -31,12 +31,28 @@ FIELD_COLUMNS = (
     ("jitter_m_s3", "jitter m/s^3", "jitter (m/s³)", "{:.1f}"),
     ("jitter_ground_truth_m_s3", "truth m/s^3", "truth jitter (m/s³)", "{:.1f}"),
 )
-#: Columns shown without the spread: the ground truth's jitter is the same for every seed.
-TRUTH_KEYS = ("jitter_ground_truth", "jitter_ground_truth_m_s3")
-#: What the text tables say about their units (two lines).
-UNITS_NOTE = ("Angles in deg; jitter mm/f^3 in mm/frame^3. The second table of each pair: the "
+#: The root and the feet (:mod:`.root_metrics`): the synthesized motion, the capture's own
+#: skate and float beside it, and the body angle of the output poses with the feet planted.
+ROOT_TABLE_COLUMNS = (
+    ("root_travel_error_pct", "travel %", "root travel error (%)", "{:.1f}"),
+    ("root_height_error_cm", "height cm", "root height error (cm)", "{:.1f}"),
+    ("heading_error_deg", "heading deg", "heading error (deg)", "{:.1f}"),
+    ("foot_skate_cm_s", "skate cm/s", "foot skate (cm/s)", "{:.1f}"),
+    ("foot_skate_capture_cm_s", "capt. cm/s", "capture's skate (cm/s)", "{:.1f}"),
+    ("foot_float_cm", "float cm", "foot float (cm)", "{:.1f}"),
+    ("foot_float_capture_cm", "capt. cm", "capture's float (cm)", "{:.1f}"),
+    ("joint_angle_deg_body_planted", "planted deg", "body angle, feet planted (deg)",
+     "{:.2f}"),
+)
+#: Columns shown without the spread: the ground truth's jitter and the capture's own skate and
+#: float are the same for every seed.
+TRUTH_KEYS = ("jitter_ground_truth", "jitter_ground_truth_m_s3", "foot_skate_capture_cm_s",
+              "foot_float_capture_cm")
+#: What the text tables say about their units (three lines).
+UNITS_NOTE = ("Angles in deg; jitter mm/f^3 in mm/frame^3. The second table of each set: the "
               "field's metrics\nas TransPose and PIP define them (SIP error, global angle, "
-              "position error, jitter).")
+              "position error, jitter). The third: the root\nand the feet (travel per 2 s "
+              "window, height about the median, planted feet's skate and float).")
 #: Said after the seeds when the tables show a spread.
 _SPREAD_NOTE = " (± is the std across seeds)"
 
@@ -84,16 +100,18 @@ def _metric_table(first, labelled_entries, columns, with_spread, frames=False):
     return _text_table(header, rows)
 
 
-def _both_tables(first, labelled_entries, with_spread, frames=False):
-    """The project's metrics, then the field's, as two text tables."""
+def _table_set(first, labelled_entries, with_spread, frames=False):
+    """The project's metrics, the field's, then the root and feet, as three text tables."""
     return "\n\n".join([_metric_table(first, labelled_entries, POSE_COLUMNS, with_spread, frames),
-                         _metric_table(first, labelled_entries, FIELD_COLUMNS, with_spread)])
+                         _metric_table(first, labelled_entries, FIELD_COLUMNS, with_spread),
+                         _metric_table(first, labelled_entries, ROOT_TABLE_COLUMNS, with_spread)])
 
 
 def format_report(report, label=None):
     """A readable text report of one :func:`evaluate_takes` result: overall (mean ± std over
     seeds), per take and per action (means; the spreads are in the JSON report), per joint.
-    Each of the first three as two tables, the project's metrics and the field's."""
+    Each of the first three as three tables, the project's metrics, the field's and the root's
+    and feet's."""
     spread = len(report["seeds"]) > 1
     takes = [(f"{name} ({entry['action'] or '?'})", entry)
              for name, entry in report["per_take"].items()]
@@ -103,18 +121,18 @@ def format_report(report, label=None):
         f"method {label or report['method']}: {report['frames']} frames per seed, seeds "
         f"{', '.join(str(s) for s in report['seeds'])}{_SPREAD_NOTE if spread else ''}",
         UNITS_NOTE, "",
-        _both_tables("overall", [("all takes", report)], spread), "",
-        _both_tables("take", takes, False, frames=True), "",
-        _both_tables("action", list(report["per_action"].items()), False, frames=True), "",
+        _table_set("overall", [("all takes", report)], spread), "",
+        _table_set("take", takes, False, frames=True), "",
+        _table_set("action", list(report["per_action"].items()), False, frames=True), "",
         _text_table(["joint", "angle deg"], joints)])
 
 
 def format_comparison(reports, labels):
     """Methods side by side: the overall metrics (mean ± std over seeds) of each report, the
-    project's and the field's, then the body joint-angle error (deg) per action, one row per
-    action of the takes."""
+    project's, the field's and the root's and feet's, then the body joint-angle error (deg) per
+    action, one row per action of the takes."""
     spread = len(reports[0]["seeds"]) > 1
-    overall = _both_tables("method", list(zip(labels, reports)), spread)
+    overall = _table_set("method", list(zip(labels, reports)), spread)
     actions = list(reports[0]["per_action"])
     per_action = _text_table(
         ["body deg by action"] + list(labels),
@@ -128,7 +146,8 @@ def format_comparison(reports, labels):
 
 def markdown_table(reports, labels, columns=POSE_COLUMNS):
     """A Markdown table, one row per method: ``columns`` (:data:`POSE_COLUMNS`, the project's
-    metrics, or :data:`FIELD_COLUMNS`, the field's), each mean ± std over the seeds."""
+    metrics, :data:`FIELD_COLUMNS`, the field's, or :data:`ROOT_TABLE_COLUMNS`, the root's and
+    feet's), each mean ± std over the seeds."""
     header = ["method"] + [title for _, _, title, _ in columns]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for label, report in zip(labels, reports):

@@ -94,7 +94,67 @@ def foot_errors(points_synth, floors_synth, points_true, fps):
     mask = planted(points_true, fps, floors_true)
     return {
         "skate": 100.0 * horizontal_speeds(points_synth, fps)[mask],
-        "float": 100.0 * np.abs(points_synth[..., 1] - floors_synth)[mask],
+        "float": None if floors_synth is None else
+        100.0 * np.abs(points_synth[..., 1] - floors_synth)[mask],
         "skate_capture": 100.0 * horizontal_speeds(points_true, fps)[mask],
         "float_capture": 100.0 * np.abs(points_true[..., 1] - floors_true)[mask],
     }
+
+
+#: The root and feet metrics of a report (per take, action and overall), its JSON keys: the
+#: issue's five, the capture's own skate and float beside them, and the body angle error (deg)
+#: of the output poses once the feet are planted (the legs' IK).
+ROOT_METRICS = ("root_travel_error_pct", "root_height_error_cm", "heading_error_deg",
+                "foot_skate_cm_s", "foot_float_cm", "foot_skate_capture_cm_s",
+                "foot_float_capture_cm", "joint_angle_deg_body_planted")
+
+
+def driven_skeleton(take, package):
+    """The skeleton a take's synthesized motion drives in the evaluation: the take's own (its
+    subject's leg lengths) when it is a BVH take with two legs and the model's joints, else the
+    model's."""
+    motion = take.motion
+    if motion is None or contact_points(motion.skeleton) is None or any(
+            name not in motion.skeleton.names for name in package.joint_names):
+        return package.skeleton
+    return motion.skeleton
+
+
+def root_errors(take, package, track, skeleton, floors, q_true):
+    """The per-window/frame values of :data:`ROOT_METRICS` for one take -> dict of arrays (None
+    where undefined: a database take has no captured root; ``floors`` None: no floor known).
+
+    ``track``: the :class:`~mocap_core.root_motion.RootTrack` on ``skeleton``; ``floors (4,)``
+    m: the driven skeleton's floors of the contact points; ``q_true (n, 4K)``: the captured
+    poses (for the body angle of the planted output poses)."""
+    from .. import quat
+    from ..motion import Motion
+    from .metrics import body_angle_error, joint_angle_error, root_column
+
+    fps = package.fps
+    planted_body = body_angle_error(joint_angle_error(track.poses, q_true),
+                                    root_column(package.skeleton, package.joint_names))
+    out = dict.fromkeys(ROOT_METRICS)
+    out["joint_angle_deg_body_planted"] = planted_body
+    if take.motion is None:
+        return out
+    truth = take.motion.resample(fps)
+    points = contact_points(skeleton)
+    base = Motion(skeleton, np.zeros((1, 3)), quat.identity((1, skeleton.n_joints)), fps)
+    synth = base.with_pose_vectors(package.joint_names, track.poses, track.root_positions)
+    synth_positions, _ = synth.forward_kinematics()
+    true_positions, _ = truth.forward_kinematics()
+    out.update({
+        "root_travel_error_pct": travel_errors(track.root_positions, truth.root_positions, fps),
+        "root_height_error_cm": height_errors(track.root_positions, truth.root_positions),
+        "heading_error_deg": heading_errors(synth.rotations[:, 0], truth.rotations[:, 0], fps),
+    })
+    truth_points = contact_points(truth.skeleton)
+    if points is not None and truth_points is not None:
+        feet = foot_errors(synth_positions[:, points],
+                           None if floors is None else np.asarray(floors).reshape(-1),
+                           true_positions[:, truth_points], fps)
+        out.update({"foot_skate_cm_s": feet["skate"], "foot_float_cm": feet["float"],
+                    "foot_skate_capture_cm_s": feet["skate_capture"],
+                    "foot_float_capture_cm": feet["float_capture"]})
+    return out

@@ -15,13 +15,14 @@ import numpy as np
 from ..errors import MocapError
 from .metrics import (body_angle_error, joint_angle_error, literature_errors, normalized_rms,
                       pose_positions, root_column, root_tilt_error, third_difference_norms)
+from .root_metrics import ROOT_METRICS, driven_skeleton, root_errors
 from .takes import TestTake, load_test_takes
 
 DEFAULT_SEEDS = (1001, 1002, 1003)
 #: The project's metrics, then the field's (TransPose / PIP, :mod:`.metrics`).
 SCALAR_METRICS = ("normalized_rms", "joint_angle_deg", "joint_angle_deg_body", "root_tilt_deg",
                   "jitter", "jitter_ground_truth", "sip_deg", "global_angle_deg",
-                  "position_error_cm", "jitter_m_s3", "jitter_ground_truth_m_s3")
+                  "position_error_cm", "jitter_m_s3", "jitter_ground_truth_m_s3") + ROOT_METRICS
 REPORT_KEYS = SCALAR_METRICS + ("frames", "method", "per_take", "per_joint", "per_action",
                                 "seeds", "spread")
 
@@ -74,7 +75,8 @@ def _pooled(errors):
     :data:`SCALAR_METRICS` (jitter in mm/frame^3, the field's jitter in m/s^3, positions in cm;
     ``None`` where undefined) and ``frames``."""
     def joined(key):
-        return np.concatenate([np.ravel(e[key]) for e in errors if e[key] is not None] or [[]])
+        return np.concatenate([np.ravel(e[key]) for e in errors if e.get(key) is not None]
+                              or [[]])
 
     return {
         "normalized_rms": _mean_or_none(joined("normalized_rms")),
@@ -88,6 +90,7 @@ def _pooled(errors):
         "position_error_cm": _scaled(_mean_or_none(joined("position_error_m")), 100.0),
         "jitter_m_s3": _mean_or_none(joined("jerk_m_s3")),
         "jitter_ground_truth_m_s3": _mean_or_none(joined("jerk_ground_truth_m_s3")),
+        **{key: _mean_or_none(joined(key)) for key in ROOT_METRICS},
         "frames": int(sum(len(e["normalized_rms"]) for e in errors)),
     }
 
@@ -158,7 +161,8 @@ def training_seeds(package):
 
 
 def evaluate_packages(packages, takes, seeds=DEFAULT_SEEDS, labels=None, progress=False,
-                      mounts=None, simulation=None, jobs=1, scheduler=None):
+                      mounts=None, simulation=None, jobs=1, scheduler=None, in_place=False,
+                      causal=False):
     """Evaluate several models on the same takes and seeds -> :class:`Evaluation`.
 
     ``packages``: :class:`~mocap_core.modelfile.ModelPackage` list; ``takes``:
@@ -173,7 +177,10 @@ def evaluate_packages(packages, takes, seeds=DEFAULT_SEEDS, labels=None, progres
     of ``sensing.catalogue``, e.g. ``simulation_named("other")``; None: the project's own).
     ``jobs`` (local processes, ``None``: every core) or ``scheduler`` (a Dask scheduler's
     address) spread the takes (:mod:`~mocap_core.parallel`); the figures are the same
-    whichever way.
+    whichever way. Every take is synthesized with its root motion
+    (:func:`~mocap_core.root_motion.synthesize_take`) on its own skeleton
+    (:func:`~.root_metrics.driven_skeleton`): ``in_place`` keeps the root over the origin,
+    ``causal`` solves it as live (else offline).
     """
     from ..parallel import map_in_order
     from ..progress import Progress
@@ -190,7 +197,7 @@ def evaluate_packages(packages, takes, seeds=DEFAULT_SEEDS, labels=None, progres
         mounts.check(package.layout)
     names = _unique_names(takes)
     errors = [[[None] * len(takes) for _ in seeds] for _ in packages]
-    work = TakeWork(packages, seeds, mounts, simulation)
+    work = TakeWork(packages, seeds, mounts, simulation, in_place, causal)
     with Progress(len(takes), "evaluate", enabled=progress) as bar:
         done = map_in_order(_take_errors_of, takes, jobs=jobs, scheduler=scheduler, shared=work,
                             costs=[take.n_frames for take in takes])
@@ -213,18 +220,22 @@ def evaluate_packages(packages, takes, seeds=DEFAULT_SEEDS, labels=None, progres
 class TakeWork:
     """What every take of one evaluation is measured with (sent with every take to a local
     process, once to each Dask worker): the model packages, the simulation seeds, the mounts
-    (or None) and the simulation of the BVH takes (None: the project's own)."""
+    (or None), the simulation of the BVH takes (None: the project's own), and how the root is
+    solved: ``in_place`` (x = z = 0), ``causal`` (the live answer; else the offline solve)."""
 
     packages: list
     seeds: list
     mounts: object
     simulation: object = None
+    in_place: bool = False
+    causal: bool = False
 
 
 def _take_errors_of(work, take):
     """Per-frame errors of one held-out ``take``: ``[per model [per seed errors]]`` (a
     database take's stored readings count for every seed)."""
     from ..mounts import apply_mounts
+    from ..root_motion import floors_of, synthesize_take
 
     errors = [[None] * len(work.seeds) for _ in work.packages]
     truth = [_truth(package, take) for package in work.packages]
@@ -239,9 +250,13 @@ def _take_errors_of(work, take):
                 readings[key] = apply_mounts(take.sensor_frames(package.layout, package.fps,
                                                                 seed, work.simulation),
                                              package.layout, work.mounts)
-            q_synth = package.model.synthesizer().run(readings[key])
-            _check_frames(take, q_synth, truth[m][0])
-            errors[m][s] = _take_errors(package, q_synth, *truth[m])
+            skeleton = driven_skeleton(take, package)
+            track = synthesize_take(package, readings[key], skeleton=skeleton,
+                                    in_place=work.in_place, causal=work.causal)
+            _check_frames(take, track.poses, truth[m][0])
+            errors[m][s] = {**_take_errors(package, track.synthesized, *truth[m]),
+                            **root_errors(take, package, track, skeleton,
+                                          floors_of(package, skeleton), truth[m][0])}
     return errors
 
 
@@ -279,12 +294,19 @@ def evaluate_takes(package, takes, seeds=DEFAULT_SEEDS):
     ``jitter_ground_truth`` (mm/frame^3), and the field's (TransPose / PIP, on the reduced pose,
     :mod:`.metrics`): ``sip_deg`` (upper arms and legs), ``global_angle_deg``,
     ``position_error_cm`` (hips aligned), ``jitter_m_s3`` and ``jitter_ground_truth_m_s3`` (mean
-    jerk); ``spread``: their standard deviation across seeds;
+    jerk); the root and the feet (:mod:`.root_metrics`, the synthesized motion on the take's
+    own skeleton): ``root_travel_error_pct``, ``root_height_error_cm``, ``heading_error_deg``,
+    ``foot_skate_cm_s`` and ``foot_float_cm`` (on the capture's planted frames), the capture's
+    own ``foot_skate_capture_cm_s`` and ``foot_float_capture_cm``, and
+    ``joint_angle_deg_body_planted`` (the body angle of the output poses, the feet planted by
+    the legs' IK; ``joint_angle_deg_body`` is the synthesizer's poses');
+    ``spread``: their standard deviation across seeds;
     ``per_take`` and ``per_action``: ``{name: {the scalar metrics, "frames", "spread", and
     "action" or "takes"}}``; ``per_joint``:
     ``{joint: {"joint_angle_deg", "spread": {"joint_angle_deg"}}}``.
     Undefined values (no root among the joints, a SIP joint missing, takes under 4 frames for
-    jitter) are ``None``.
+    jitter, no captured root in a database take, no window where the capture travels, no floor
+    of a model without root motion) are ``None``.
     """
     return evaluate_packages([package], takes, seeds).reports[0]
 

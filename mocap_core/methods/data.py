@@ -89,9 +89,10 @@ class TrainingData:
 
     def subset(self, joints, sensors=None):
         """The frames of joint indices ``joints`` (q columns) and sensor indices ``sensors``
-        (c channels; ``None``: every sensor), in the given order."""
+        (c channels; ``None``: every sensor), in the given order (the same frames of the same
+        ``source``)."""
         every = sensors is None
         sensors = np.arange(len(self.context.sensor_names)) if every else sensors
         c = self.c if every else self.c[:, channels_of(sensors)]
         return TrainingData(c, self.q[:, columns_of(joints)], self.take,
-                            self.context.subset(joints, sensors))
+                            self.context.subset(joints, sensors), self.source)

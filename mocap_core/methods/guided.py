@@ -238,6 +238,11 @@ class GuidedModel(Estimator):
         model's."""
         return GuidedSynthesizer(self, smoothing=smoothing)
 
+    def root_motion(self):
+        """The matcher's root motion per database row
+        (:meth:`~.matching.MotionMatchingModel.root_motion`; None: none)."""
+        return self.parts_.root_motion()
+
     def describe(self):
         return f"{len(self.rot_in_mean_)} networks of 2 x {self.rot_w1_.shape[2]} units"
 
@@ -339,10 +344,9 @@ class GuidedSynthesizer(Synthesizer):
         self.parts.follow(pose)
         return pose
 
-    def matched(self):
-        """The matcher's :meth:`~.parts.PartsSynthesizer.matched`: per part, trunk first,
-        the rows of its last blend and their normalized weights."""
-        return self.parts.matched()
+    def matchers(self):
+        """The matcher's parts (:meth:`~.parts.PartsSynthesizer.matchers`), the trunk first."""
+        return self.parts.matchers()
 
     def _root_free(self, poses):
         """``poses (n, 4K)`` with the root joint's heading removed (in place)."""

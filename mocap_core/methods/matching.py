@@ -60,6 +60,7 @@ from .features import FeatureExtractor, take_ranges
 from .neighbours import (ListIndex, NeighbourIndex, cached_index, check_lists, coarse_lists,
                          squared_distances_of)
 from .synthesis import FilteredSearchSynthesizer
+from ..root_features import ROOT_ARRAYS, check_root_rows, database_root
 
 #: Trajectory costs below this count as this (the blend weights are ``1 / cost``).
 MIN_COST = 1e-9
@@ -101,7 +102,9 @@ class MotionMatchingModel(Estimator):
     ``feature_mean_`` and ``projection_``.
     Learned: ``c_mean_``, ``c_scale_`` (C,) g; ``feature_mean_`` (D,) and ``projection_``
     (D, d) of the PCA; ``features_ (n, d) float32`` projected database windows; ``q_ (n, 4K)
-    float32`` unit poses; ``take_start_ (n,)`` first frame of each frame's take; derived:
+    float32`` unit poses; ``root_motion_ (n, 8) float16``: what each database frame says about
+    root motion (:mod:`~mocap_core.root_features`; no rows when fitted on bare arrays: the
+    model stays in place); ``take_start_ (n,)`` first frame of each frame's take; derived:
     ``next_ (n,)`` following frame in the take (-1 at its end), ``take_end_ (n,)`` last frame of
     the take, and the frame counts ``lead_frames_``, ``lag_weights_`` (per frame of the horizon).
     """
@@ -143,9 +146,10 @@ class MotionMatchingModel(Estimator):
         "index_centroids": Array("float32", ("L", "d")),
         "index_order": Array("int32", ("m",)),
         "index_starts": Array("int64", ("L1",)),
+        **ROOT_ARRAYS,
     }
     #: The arrays every part of a :class:`~.parts.PartsModel` shares (stored once).
-    shared_arrays = ("take_lengths",)
+    shared_arrays = ("take_lengths", *ROOT_ARRAYS)
 
     def extractor(self):
         """The :class:`~mocap_core.methods.features.FeatureExtractor` of this fitted model."""
@@ -177,6 +181,7 @@ class MotionMatchingModel(Estimator):
         self.index_centroids_ = np.asarray(centroids, dtype=np.float32)
         self.index_order_ = np.asarray(order, dtype=np.int32)
         self.index_starts_ = np.asarray(starts, dtype=np.int64)
+        self.root_motion_ = database_root(data.source)[0]
 
     def _lists_for(self, n):
         """Inverted lists for ``n`` database frames: ``index_lists``, or by default
@@ -202,6 +207,7 @@ class MotionMatchingModel(Estimator):
             raise ArrayError("take_lengths", f"{int(self.take_lengths_.sum())} frames in all, "
                                              f"the database has {n}")
         self._check_index(n)
+        check_root_rows(self.root_motion_, n)
         takes = np.repeat(np.arange(len(self.take_lengths_)), self.take_lengths_)
         self.next_, self.take_start_, self.take_end_ = _take_links(n, takes)
         self.lead_frames_ = frames_of(self.lead, self.fps_)
@@ -226,6 +232,12 @@ class MotionMatchingModel(Estimator):
         if np.diff(self.index_starts_).min() < min(self.n_fresh, n):
             raise ArrayError("index_starts", f"a list holds fewer than n_fresh = "
                                              f"{self.n_fresh} rows")
+
+    def root_motion(self):
+        """``(n, 8) float16``: what each database row says about root motion
+        (:data:`~mocap_core.root_features.ROOT_COLUMNS`), None when the model learned none (it
+        stays in place)."""
+        return self.root_motion_ if len(self.root_motion_) else None
 
     def neighbour_index(self):
         """The (cached) index of ``features_``: a :class:`~.neighbours.ListIndex` over the
@@ -286,7 +298,10 @@ class MatchingSynthesizer(FilteredSearchSynthesizer):
 
     ``smoothing``: half-life (s) of the exponential filter (``None``: the model's).
     :meth:`frame_terms` computes what does not depend on the pool (windows, fresh neighbours)
-    for a block of frames, :meth:`advance` one frame's pool, blend and filter. After each frame,
+    for a block of frames, :meth:`advance` one frame's pool, blend and filter. ``last_blend``:
+    ``(rows (m,) int64, weights (m,))``, the database rows the last blend showed (``lead`` on,
+    within their takes) and their normalized weights; ``blend_log``: None, or a list each blend
+    appends its ``last_blend`` to (set it to ``[]`` to record a run; ``reset`` sets None). After each frame,
     ``candidates`` ``(m,) int64`` holds the pool (cheapest first) and ``costs`` ``(m,)`` their
     costs: the trajectory cost, the sum over the lags of the horizon of ``decay^h |z_{t-h} -
     Z_{row-h}|``, plus, when the frame's terms carry a ``prior`` pose, ``prior_weight`` (per
@@ -312,6 +327,7 @@ class MatchingSynthesizer(FilteredSearchSynthesizer):
         self.candidates = np.zeros(0, dtype=np.int64)
         self.costs = np.zeros(0)
         self.last_blend = (np.zeros(0, dtype=np.int64), np.zeros(0))
+        self.blend_log = None
         self._seen = np.zeros(len(self.model.features_), dtype=np.int64)  # frame a row joined
         self._frame = 0
         self._distances = np.zeros((0, len(self._lags)))  # the candidates' lag distances
@@ -336,11 +352,10 @@ class MatchingSynthesizer(FilteredSearchSynthesizer):
         self._update_pool(terms, i)
         return self._blend()
 
-    def matched(self):
-        """``[(rows (m,) int64, weights (m,))]``: the database rows the last blend showed
-        (``lead`` on, within their takes) and their normalized weights, one entry (the one
-        part; :meth:`~.parts.PartsSynthesizer.matched` lists one per part)."""
-        return [self.last_blend]
+    def matchers(self):
+        """``[self]``: the matchers whose blends make the output (one part; see
+        :meth:`~.parts.PartsSynthesizer.matchers`)."""
+        return [self]
 
     def follow(self, pose):
         """Take ``pose (4K,)`` (unit, float64) as the last output: the next blend's hemisphere
@@ -414,6 +429,8 @@ class MatchingSynthesizer(FilteredSearchSynthesizer):
         weights = 1.0 / (self.costs[:len(best)] + MIN_COST)
         shown = np.minimum(best + model.lead_frames_, model.take_end_[best])
         self.last_blend = (shown, weights / weights.sum())
+        if self.blend_log is not None:
+            self.blend_log.append(self.last_blend)
         return blend_poses(model.q_[shown].astype(np.float64), self.last_blend[1],
                            reference=self._previous)
 

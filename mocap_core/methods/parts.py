@@ -210,6 +210,11 @@ class PartsModel(Estimator):
             out[:, columns_of(joints)] = model.predict(frames, takes)
         return out
 
+    def root_motion(self):
+        """The parts' shared root motion per database row
+        (:meth:`~.matching.MotionMatchingModel.root_motion`; None: none)."""
+        return self.body_.root_motion()
+
     def synthesizer(self, smoothing=None):
         """A :class:`PartsSynthesizer`; ``smoothing`` (half-life, s) ``None`` takes each part's
         default."""
@@ -330,11 +335,9 @@ class PartsSynthesizer(Synthesizer):
             pose[columns] = part.blended(part_terms, i)
         return pose
 
-    def matched(self):
-        """Per part, trunk first, ``(rows (m,) int64, weights (m,))``: the database rows its
-        last blend showed and their normalized weights (:meth:`.matching.MatchingSynthesizer.
-        matched`)."""
-        return [part.last_blend for part in self.parts]
+    def matchers(self):
+        """The parts' :class:`~.matching.MatchingSynthesizer` s, the trunk first."""
+        return list(self.parts)
 
     def follow(self, pose):
         """Take ``pose (4K,)`` (unit, float64) as the last output of every part."""
