@@ -143,47 +143,41 @@ class Legs:
         frames, legs = np.nonzero(np.asarray(active) & self.movable[None, :])
         if not len(frames):
             return
-        upleg, knee, foot = (self.rows[legs, k] for k in range(3))
-        a, b, c = positions[frames, upleg], positions[frames, knee], positions[frames, foot]
+        chain = self.rows[legs]  # (m, 3) the rows of the thigh, knee and foot
+        a, b, c = np.moveaxis(positions[frames[:, None], chain], 1, 0)
         t = targets[frames, legs]
-        thigh, shin = _norms(b - a), _norms(c - b)
-        reach = np.clip(_norms(t - a), REACH_MARGIN_M, thigh + shin - REACH_MARGIN_M)
-        bend_now, knee_now = _angle(c - a, b - a), _angle(a - b, c - b)
-        bend_to = np.arccos(np.clip((shin ** 2 - thigh ** 2 - reach ** 2)
-                                    / (-2.0 * thigh * reach), -1.0, 1.0))
-        knee_to = np.arccos(np.clip((reach ** 2 - thigh ** 2 - shin ** 2)
-                                    / (-2.0 * thigh * shin), -1.0, 1.0))
-        forward = rotations[frames, upleg, :, 2]  # a straight leg bends about the thigh's +Z
-        bend_axis = _unit(_cross(c - a, b - a), _unit(_cross(c - a, forward)))
-        bend = axis_angle_matrices(bend_axis, bend_to - bend_now)
-        flex = compose(bend, axis_angle_matrices(bend_axis, knee_to - knee_now))
-        bent = a + turn(bend, b - a) + turn(flex, c - b)
-        swing = axis_angle_matrices(_unit(_cross(bent - a, t - a), bend_axis),
-                                    _angle(bent - a, t - a))
-        thigh_world = compose(compose(swing, bend), rotations[frames, upleg])
-        knee_world = compose(compose(swing, flex), rotations[frames, knee])
-        foot_world = rotations[frames, foot]
-        parent_world = rotations[frames, self.parents[upleg]]
-        locals_ = np.stack([compose(_transposed(parent_world), thigh_world),
-                            compose(_transposed(thigh_world), knee_world),
-                            compose(_transposed(knee_world), foot_world)], axis=1)
-        quaternions = quat.align_to(quat.from_matrix(locals_), self._pose_quaternions(
-            poses, frames, np.stack([upleg, knee, foot], axis=1)))
-        for k, rows in enumerate((upleg, knee, foot)):
-            columns = 4 * self.columns[rows, None] + np.arange(4)
-            poses[frames[:, None], columns] = quaternions[:, k]
-        new_knee = a + turn(thigh_world, self.offsets[knee])
-        new_ankle = new_knee + turn(knee_world, self.offsets[foot])
+        sides = np.stack([b - a, c - b, c - a, t - a], axis=1)  # (m, 4, 3)
+        thigh, shin, now, far = np.moveaxis(_norms(sides), 1, 0)
+        reach = np.clip(far, REACH_MARGIN_M, thigh + shin - REACH_MARGIN_M)
+        # the hip's and the knee's angles, now and with the ankle at the reach (law of
+        # cosines: the thigh and the side beside it, the side across)
+        beside = np.stack([now, shin, reach, shin], axis=1)
+        across = np.stack([shin, now, shin, reach], axis=1)
+        angles = np.arccos(np.clip((thigh[:, None] ** 2 + beside ** 2 - across ** 2)
+                                   / np.maximum(2.0 * thigh[:, None] * beside, 1e-12), -1.0, 1.0))
+        forward = rotations[frames, chain[:, 0], :, 2]  # a straight leg bends about the thigh's +Z
+        crossed = _cross(sides[:, [2, 2]], np.stack([sides[:, 0], forward], axis=1))
+        axis = _unit(crossed[:, 0], _unit(crossed[:, 1]))
+        turns = axis_angle_matrices(axis[:, None, :], angles[:, 2:] - angles[:, :2])
+        bend = np.stack([turns[:, 0], compose(turns[:, 0], turns[:, 1])], axis=1)  # hip, knee
+        bent = a + turn(bend, sides[:, :2]).sum(axis=1)
+        swing = axis_angle_matrices(_unit(_cross(bent - a, t - a), axis), _angle(bent - a, t - a))
+        worlds = compose(compose(swing[:, None], bend), rotations[frames[:, None], chain[:, :2]])
+        parents = np.stack([rotations[frames, self.parents[chain[:, 0]]], worlds[:, 0],
+                            worlds[:, 1]], axis=1)
+        children = np.concatenate([worlds, rotations[frames, chain[:, 2]][:, None]], axis=1)
+        columns = (4 * self.columns[chain][..., None] + np.arange(4)).reshape(len(frames), 12)
+        quaternions = quat.align_to(quat.from_matrix(compose(_transposed(parents), children)),
+                                    poses[frames[:, None], columns].reshape(-1, 3, 4))
+        poses[frames[:, None], columns] = quaternions.reshape(-1, 12)
+        moved = turn(worlds, self.offsets[chain[:, 1:]])  # the new thigh and shin
+        knee = a + moved[:, 0]
+        ankle = knee + moved[:, 1]
         toes = self.points[2 * legs + 1]
-        with_toe = toes != foot
-        positions[frames[with_toe], toes[with_toe]] += (new_ankle - c)[with_toe]
-        positions[frames, knee], positions[frames, foot] = new_knee, new_ankle
-        rotations[frames, upleg], rotations[frames, knee] = thigh_world, knee_world
-
-    def _pose_quaternions(self, poses, frames, rows):
-        """``(m, 3, 4)`` the pose's quaternions of chain ``rows (m, 3)`` in ``frames (m,)``."""
-        columns = 4 * self.columns[rows][..., None] + np.arange(4)
-        return np.asarray(poses)[frames[:, None, None], columns]
+        with_toe = toes != chain[:, 2]
+        positions[frames[with_toe], toes[with_toe]] += (ankle - c)[with_toe]
+        positions[frames[:, None], chain[:, 1:]] = np.stack([knee, ankle], axis=1)
+        rotations[frames[:, None], chain[:, :2]] = worlds
 
 
 def matrices(q):
@@ -207,14 +201,14 @@ def matrices(q):
 
 
 def turn(m, v):
-    """``m (..., 3, 3) @ v (..., 3)`` -> ``(..., 3)``, summed in a fixed order (a row gets the
-    same numbers alone or in a batch)."""
-    return (m * np.asarray(v)[..., None, :]).sum(axis=-1)
+    """``m (..., 3, 3) @ v (..., 3)`` -> ``(..., 3)`` (matrix by matrix: a row gets the same
+    numbers alone or in a batch)."""
+    return np.matmul(m, np.asarray(v)[..., None])[..., 0]
 
 
 def compose(a, b):
-    """``a (..., 3, 3) @ b (..., 3, 3)``, summed in a fixed order (see :func:`turn`)."""
-    return (a[..., :, :, None] * b[..., None, :, :]).sum(axis=-2)
+    """``a (..., 3, 3) @ b (..., 3, 3)`` (matrix by matrix, see :func:`turn`)."""
+    return np.matmul(a, b)
 
 
 def axis_angle_matrices(axis, angle):
@@ -235,10 +229,10 @@ def _transposed(m):
 
 
 def _cross(u, v):
-    """Row-wise cross product of ``u, v (m, 3)`` (numpy's ``cross`` costs more per call)."""
-    return np.stack([u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1],
-                     u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2],
-                     u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]], axis=1)
+    """Cross products of ``u, v (..., 3)`` (numpy's ``cross`` costs more per call)."""
+    return np.stack([u[..., 1] * v[..., 2] - u[..., 2] * v[..., 1],
+                     u[..., 2] * v[..., 0] - u[..., 0] * v[..., 2],
+                     u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]], axis=-1)
 
 
 def _norms(v):
@@ -246,8 +240,8 @@ def _norms(v):
 
 
 def _unit(v, fallback=(1.0, 0.0, 0.0)):
-    """``v (m, 3)`` normalized; rows too short to have a direction take ``fallback``."""
-    norms = _norms(v)[:, None]
+    """``v (..., 3)`` normalized; rows too short to have a direction take ``fallback``."""
+    norms = _norms(v)[..., None]
     return np.where(norms > 1e-9, v / np.maximum(norms, 1e-12), fallback)
 
 

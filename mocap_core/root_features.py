@@ -88,6 +88,16 @@ def yaw(angles):
     return quat.about_axis(np.array([0.0, 1.0, 0.0]), angles)
 
 
+def with_heading(q, angles):
+    """Root rotations ``q (n, 4)`` wxyz turned about +Y so that their heading is ``angles
+    (n,)`` rad: ``yaw(angles - headings(q)) q``, written out (a few numpy calls, element by
+    element)."""
+    half = 0.5 * (angles - headings(q))
+    c, s = np.cos(half), np.sin(half)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.stack([c * w - s * y, c * x + s * z, c * y + s * w, c * z - s * x], axis=-1)
+
+
 def to_heading_frame(vectors, angles):
     """Horizontal ``vectors (..., 2)`` (x, z) in the frame turned by ``angles (...)`` rad about
     +Y -> ``(..., 2)`` (side, forward)."""

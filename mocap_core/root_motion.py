@@ -40,13 +40,14 @@ back at the travel speed, as in a treadmill clip). Runtime numpy only.
 """
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from . import quat
 from .foot_contacts import offline_contacts
 from .leg_ik import Legs, leg_length
-from .root_features import CONTACT_COLUMN, RootData, from_heading_frame, headings, yaw
+from .root_features import CONTACT_COLUMN, RootData, from_heading_frame, with_heading
 
 
 @dataclass(frozen=True)
@@ -68,8 +69,7 @@ class RootSettings:
     offline_smoothing: float = 0.05
 
 
-@dataclass
-class MatchedFrames:
+class MatchedFrames(NamedTuple):
     """One matcher part's blends over ``n`` frames: ``rows (n, m) int64`` the database rows
     shown (``lead`` on) and ``weights (n, m) float64`` their normalized blend weights (each row
     sums to 1; unused slots: row 0, weight 0)."""
@@ -125,19 +125,23 @@ class Inputs:
 
 
 class TrackState:
-    """What the solver carries from a block of frames to the next (see :class:`RootSolver`)."""
+    """What the solver carries from a block of frames to the next (see :class:`RootSolver`):
+    per foot (Python lists, left then right) whether it is planted, the joint it stands on
+    (0: the foot joint, 1: the toe), its lock (x, y, z) m, its IK correction at its last
+    planted frame and the frames since; the root's height offset at the last contact and the
+    frames since."""
 
     def __init__(self):
         self.frame = 0
         self.heading = 0.0
         self.horizontal = np.zeros(2)
         self.rel = None  # (2, 2, 3) the last frame's contact points about the root
-        self.planted = np.zeros(2, dtype=bool)
-        self.pivot = np.zeros(2, dtype=np.int64)  # 0: the foot joint, 1: the toe
-        self.locks = np.zeros((2, 3))
-        self.released = np.zeros((2, 3))  # each foot's IK correction at its last planted frame
-        self.since_release = np.zeros(2, dtype=np.int64)
-        self.offset = 0.0  # the root's height above the matched height at the last contact
+        self.planted = [False, False]
+        self.pivot = [0, 0]
+        self.locks = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
+        self.released = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
+        self.since_release = [0, 0]
+        self.offset = 0.0
         self.since_contact = 0
 
 
@@ -204,7 +208,7 @@ class RootSolver:
         p = self.probabilities(inputs)
         s = self.settings
         out = np.empty(p.shape, dtype=bool)
-        planted = self.state.planted
+        planted = np.array(self.state.planted)
         for t in range(len(p)):
             planted = np.where(planted, p[t] >= s.contact_off, p[t] >= s.contact_on)
             out[t] = planted
@@ -227,10 +231,11 @@ class RootSolver:
         positions, rotations = self.legs.kinematics(poses)
         rel = positions[:, self.legs.points].reshape(n, 2, 2, 3)
         pivot = (inputs.labels[..., 1] > inputs.labels[..., 0]).astype(np.int64)
-        here = np.take_along_axis(rel, pivot[..., None, None], axis=2)[:, :, 0]  # (n, 2, 3)
+        frames, feet = np.arange(n)[:, None], np.arange(2)[None, :]
+        here = rel[frames, feet, pivot]  # (n, 2, 3) each foot's pivot about the root
         before = np.concatenate([(rel if state.rel is None else state.rel[None])[:1], rel[:-1]])
-        there = np.take_along_axis(before, pivot[..., None, None], axis=2)[:, :, 0]
-        kept = planted & np.concatenate([state.planted[None], planted[:-1]])  # now and before
+        there = before[frames, feet, pivot]
+        kept = planted & np.concatenate([[state.planted], planted[:-1]])  # now and before
         count = kept.sum(axis=1)
         locked = -((here - there)[..., [0, 2]] * kept[..., None]).sum(axis=1) / np.maximum(
             count, 1)[:, None]
@@ -254,68 +259,70 @@ class RootSolver:
         state = self.state
         floors = self.floors[np.arange(2)[None, :], pivot]  # (n, 2)
         count = planted.sum(axis=1)
-        feet = ((floors - here[..., 1]) * planted).sum(axis=1) / np.maximum(count, 1)
-        out = np.empty(len(matched))
-        for t in range(len(matched)):
-            if count[t]:
-                state.offset = float(feet[t] - matched[t])
-                state.since_contact = 0
-                out[t] = feet[t]
+        feet = (((floors - here[..., 1]) * planted).sum(axis=1) / np.maximum(count, 1)).tolist()
+        out = []
+        for standing, low, high in zip(count.tolist(), feet, matched.tolist()):
+            if standing:
+                state.offset, state.since_contact = low - high, 0
+                out.append(low)
             else:
                 state.since_contact += 1
-                out[t] = matched[t] + state.offset * self.airborne ** state.since_contact
-        return out
+                out.append(high + state.offset * self.airborne ** state.since_contact)
+        return np.array(out)
 
     def _targets(self, root, rel, pivot, planted):
         """The ankles' IK targets ``(n, 2, 3)`` m and where IK acts ``(n, 2) bool``: planted
         feet on their locks, released feet's corrections fading, no foot or toe joint below its
         floor (the planted state carried, updated frame by frame)."""
-        state, n = self.state, len(root)
-        ankles = root[:, None, :] + rel[:, :, 0]
-        targets = ankles.copy()
-        active = np.zeros((n, 2), dtype=bool)
-        for t in range(n):
-            for f in range(2):
-                p = pivot[t, f]
-                if planted[t, f]:
-                    self._lock(f, p, root[t] + rel[t, f, p], rel[t, f])
-                    targets[t, f] = state.locks[f] - (rel[t, f, p] - rel[t, f, 0])
-                    state.released[f] = targets[t, f] - ankles[t, f]
-                    state.since_release[f] = 0
-                    active[t, f] = True
+        state = self.state
+        floors = self.floors.tolist()
+        targets, active = [], []
+        # per frame and foot, in Python numbers (a handful of them: numpy would cost more)
+        for origin, points, pivots, down in zip(root.tolist(), rel.tolist(), pivot.tolist(),
+                                               planted.tolist()):
+            for f in (0, 1):
+                joints, p = points[f], pivots[f]  # the foot's joints about the root
+                ankle = [o + j for o, j in zip(origin, joints[0])]
+                if down[f]:
+                    lock = self._lock(f, p, [o + j for o, j in zip(origin, joints[p])], joints)
+                    target = [k - (j - a) for k, j, a in zip(lock, joints[p], joints[0])]
+                    state.released[f] = [g - a for g, a in zip(target, ankle)]
+                    state.since_release[f], acts = 0, True
                 else:
                     state.since_release[f] += 1
                     fade = self.release ** state.since_release[f]
-                    targets[t, f] = ankles[t, f] + state.released[f] * fade
-                    active[t, f] = fade > 1e-3
-                state.planted[f] = planted[t, f]
-                lowest = min(targets[t, f, 1] + rel[t, f, k, 1] - rel[t, f, 0, 1]
-                             - self.floors[f, k] for k in range(2))
+                    target = [a + r * fade for a, r in zip(ankle, state.released[f])]
+                    acts = fade > 1e-3
+                state.planted[f] = down[f]
+                lowest = min(target[1] + joints[k][1] - joints[0][1] - floors[f][k]
+                             for k in (0, 1))
                 if lowest < 0.0:
-                    targets[t, f, 1] -= lowest
-                    active[t, f] = True
-        return targets, active
+                    target[1] -= lowest
+                    acts = True
+                targets.append(target)
+                active.append(acts)
+        return np.array(targets).reshape(-1, 2, 3), np.array(active).reshape(-1, 2)
 
-    def _lock(self, f, p, point, rel):
-        """Lock foot ``f`` on pivot ``p``: where ``point`` (3,) m is when it lands, where the
-        locked pivot puts the new one when it rolls onto its other joint (``rel (2, 3)``: the
-        foot's joints about the root); kept otherwise."""
+    def _lock(self, f, p, point, joints):
+        """Foot ``f``'s lock ``[x, y, z]`` m on its joint ``p``: where that joint is
+        (``point``) when the foot lands, where the held joint puts it when the foot rolls onto
+        it (``joints``: the foot's joints about the root), else the one it has."""
         state = self.state
         if state.planted[f] and p == state.pivot[f]:
-            return
+            return state.locks[f]
         if state.planted[f]:
-            point = state.locks[f] + rel[p] - rel[state.pivot[f]]
-        state.locks[f] = (point[0], self.floors[f, p], point[2])
+            held = state.pivot[f]
+            point = [k + j - h for k, j, h in zip(state.locks[f], joints[p], joints[held])]
+        state.locks[f] = [point[0], float(self.floors[f, p]), point[2]]
         state.pivot[f] = p
+        return state.locks[f]
 
     def turned(self, poses, heading):
         """``poses (n, 4K)`` (changed in place) with the root's heading replaced by ``heading
         (n,)`` rad."""
         if self.root_column is not None:
             columns = slice(4 * self.root_column, 4 * self.root_column + 4)
-            root = poses[:, columns]
-            free = quat.multiply(yaw(-headings(root)), root)
-            poses[:, columns] = quat.multiply(yaw(heading), free)
+            poses[:, columns] = with_heading(poses[:, columns], heading)
         return poses
 
 

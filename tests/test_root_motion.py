@@ -293,3 +293,66 @@ def test_windows_cover_the_take():
     spans = root_metrics.windows(300, FPS)
     assert spans[0] == (0, 120) and spans[-1][1] == 299
     assert all(b - a == 120 for a, b in spans)
+
+
+# ------------------------------------------------------------------------------ model files
+def edited_model(path, tmp_path, **changes):
+    """A copy of the model file ``path`` with members replaced (None: removed)."""
+    stored = dict(np.load(path))
+    for key, value in changes.items():
+        key = key.replace("__", "/")
+        if value is None:
+            stored.pop(key)
+        else:
+            stored[key] = value
+    out = tmp_path / "edited.npz"
+    np.savez(out, **stored)
+    return out
+
+
+@pytest.mark.parametrize("changes, fragment", [
+    ({"model__root_motion": np.zeros((7, 8), dtype=np.float16)}, "model/root_motion"),
+    ({"model__root_motion": np.zeros((5, 3), dtype=np.float16)}, "model/root_motion"),
+    ({"foot_heights": np.zeros(3)}, "foot_heights"),
+    ({"foot_heights": np.array([0.1, np.nan, 0.1, 0.1])}, "foot_heights"),
+])
+def test_damaged_root_data_in_a_model_file_is_named(database, tmp_path, changes, fragment):
+    from mocap_core.errors import ModelFileError
+
+    path = tmp_path / "match.npz"
+    save_model(path, fit_package("match", database))
+    with pytest.raises(ModelFileError, match=fragment):
+        load_model(edited_model(path, tmp_path, **changes))
+
+
+def test_a_model_without_foot_heights_stays_in_place(database, tmp_path):
+    path = tmp_path / "match.npz"
+    save_model(path, fit_package("match", database))
+    package = load_model(edited_model(path, tmp_path, foot_heights=None))
+    assert package.foot_heights is None
+    track = synthesize_take(package, take_frames(database, "07_01")[:60])
+    assert np.all(track.root_positions[:, [0, 2]] == 0.0) and not track.contacts.any()
+
+
+def test_synthesize_writes_the_root_into_the_bvh(package, database, tmp_path):
+    from mocap_core.bvh import read_bvh
+    from mocap_core.cli import main
+
+    model = tmp_path / "match.npz"
+    save_model(model, package)
+    db_path = tmp_path / "db.npz"
+    database.save(db_path)
+    moving, still = tmp_path / "moving.bvh", tmp_path / "still.bvh"
+    assert main(["synthesize", str(model), str(db_path), "--take", "07_01", "-o",
+                 str(moving)]) == 0
+    assert main(["synthesize", str(model), str(db_path), "--take", "07_01", "-o",
+                 str(still), "--in-place"]) == 0
+    walked, stayed = read_bvh(moving), read_bvh(still)
+    captured = ground_distance(take_roots(database, "07_01"))
+    assert ground_distance(walked.root_positions) == pytest.approx(captured, rel=0.15)
+    assert np.abs(stayed.root_positions[:, [0, 2]]).max() < 1e-5
+    assert stayed.root_positions[:, 1] == pytest.approx(walked.root_positions[:, 1], abs=1e-5)
+    positions, _ = walked.forward_kinematics()
+    toes = [walked.skeleton.index(name) for name in ("LeftToeBase", "RightToeBase")]
+    assert np.median(positions[:, toes, 1].min(axis=1)) == pytest.approx(
+        package.foot_heights[[1, 3]].min() * leg_length(package.skeleton), abs=0.03)  # floor
