@@ -144,38 +144,47 @@ class Legs:
         if not len(frames):
             return
         chain = self.rows[legs]  # (m, 3) the rows of the thigh, knee and foot
-        a, b, c = np.moveaxis(positions[frames[:, None], chain], 1, 0)
-        t = targets[frames, legs]
-        sides = np.stack([b - a, c - b, c - a, t - a], axis=1)  # (m, 4, 3)
-        thigh, shin, now, far = np.moveaxis(_norms(sides), 1, 0)
-        reach = np.clip(far, REACH_MARGIN_M, thigh + shin - REACH_MARGIN_M)
-        # the hip's and the knee's angles, now and with the ankle at the reach (law of
-        # cosines: the thigh and the side beside it, the side across)
-        beside = np.stack([now, shin, reach, shin], axis=1)
-        across = np.stack([shin, now, shin, reach], axis=1)
+        corners = np.concatenate([positions[frames[:, None], chain], targets[frames, legs][:, None]],
+                                 axis=1)  # (m, 4, 3): hip, knee, ankle, target
+        sides = corners[:, [1, 2, 2, 3]] - corners[:, [0, 1, 0, 0]]  # thigh, shin, hip-ankle, -target
+        lengths = _norms(sides)
+        thigh, shin = lengths[:, 0], lengths[:, 1]
+        lengths[:, 3] = np.clip(lengths[:, 3], REACH_MARGIN_M, thigh + shin - REACH_MARGIN_M)
+        # the hip's and the knee's angles, now and with the ankle at the reach (law of cosines:
+        # the thigh, the side beside it and the side across)
+        beside, across = lengths[:, [2, 1, 3, 1]], lengths[:, [1, 2, 1, 3]]
         angles = np.arccos(np.clip((thigh[:, None] ** 2 + beside ** 2 - across ** 2)
                                    / np.maximum(2.0 * thigh[:, None] * beside, 1e-12), -1.0, 1.0))
-        forward = rotations[frames, chain[:, 0], :, 2]  # a straight leg bends about the thigh's +Z
-        crossed = _cross(sides[:, [2, 2]], np.stack([sides[:, 0], forward], axis=1))
-        axis = _unit(crossed[:, 0], _unit(crossed[:, 1]))
-        turns = axis_angle_matrices(axis[:, None, :], angles[:, 2:] - angles[:, :2])
-        bend = np.stack([turns[:, 0], compose(turns[:, 0], turns[:, 1])], axis=1)  # hip, knee
-        bent = a + turn(bend, sides[:, :2]).sum(axis=1)
-        swing = axis_angle_matrices(_unit(_cross(bent - a, t - a), axis), _angle(bent - a, t - a))
-        worlds = compose(compose(swing[:, None], bend), rotations[frames[:, None], chain[:, :2]])
-        parents = np.stack([rotations[frames, self.parents[chain[:, 0]]], worlds[:, 0],
-                            worlds[:, 1]], axis=1)
-        children = np.concatenate([worlds, rotations[frames, chain[:, 2]][:, None]], axis=1)
+        turns = angles[:, 2:] - angles[:, :2]  # the hip's bend, the knee's
+        world = rotations[frames[:, None], np.concatenate([self.parents[chain[:, :1]], chain],
+                                                          axis=1)]  # (m, 4, 3, 3)
+        forward = world[:, 1, :, 2]  # a straight leg bends about the thigh's +Z
+        axis = _unit(_cross(sides[:, 2], sides[:, 0]), _unit(_cross(sides[:, 2], forward)))
+        bend = axis_angle_matrices(axis[:, None, :], turns)
+        bend[:, 1] = compose(bend[:, 0], bend[:, 1])  # the knee's: the hip's bend, then its own
+        bent = turn(bend, sides[:, :2]).sum(axis=1)  # the ankle about the hip once bent
+        swing_axis = _unit(_cross(bent, sides[:, 3]), axis)
+        swing = _angle(bent, sides[:, 3])
+        # the new local rotations, each the old one turned in its parent's frame: the thigh by
+        # the swing and the bend, the knee by its own bend, the foot back by all three
+        spin = turn(np.swapaxes(world[:, [0, 0, 1, 2, 2]], -1, -2),
+                    np.stack([swing_axis, axis, axis, axis, swing_axis], axis=1))
+        amounts = np.stack([swing, turns[:, 0], turns[:, 1], -turns.sum(axis=1), -swing], axis=1)
+        steps = _about(spin, amounts)  # (m, 5, 4)
         columns = (4 * self.columns[chain][..., None] + np.arange(4)).reshape(len(frames), 12)
-        quaternions = quat.align_to(quat.from_matrix(compose(_transposed(parents), children)),
-                                    poses[frames[:, None], columns].reshape(-1, 3, 4))
-        poses[frames[:, None], columns] = quaternions.reshape(-1, 12)
+        old = poses[frames[:, None], columns].reshape(-1, 3, 4)
+        inner = _multiply(steps[:, [1, 4]], old[:, [0, 2]])  # thigh, foot
+        new = _multiply(steps[:, [0, 2, 3]], np.stack([inner[:, 0], old[:, 1], inner[:, 1]],
+                                                      axis=1))
+        poses[frames[:, None], columns] = new.reshape(-1, 12)
+        worlds = compose(compose(axis_angle_matrices(swing_axis, swing)[:, None], bend),
+                         world[:, 1:3])  # the thigh's and knee's new orientations
         moved = turn(worlds, self.offsets[chain[:, 1:]])  # the new thigh and shin
-        knee = a + moved[:, 0]
+        knee = corners[:, 0] + moved[:, 0]
         ankle = knee + moved[:, 1]
         toes = self.points[2 * legs + 1]
         with_toe = toes != chain[:, 2]
-        positions[frames[with_toe], toes[with_toe]] += (ankle - c)[with_toe]
+        positions[frames[with_toe], toes[with_toe]] += (ankle - corners[:, 2])[with_toe]
         positions[frames[:, None], chain[:, 1:]] = np.stack([knee, ankle], axis=1)
         rotations[frames[:, None], chain[:, :2]] = worlds
 
@@ -230,9 +239,34 @@ def _transposed(m):
 
 def _cross(u, v):
     """Cross products of ``u, v (..., 3)`` (numpy's ``cross`` costs more per call)."""
-    return np.stack([u[..., 1] * v[..., 2] - u[..., 2] * v[..., 1],
-                     u[..., 2] * v[..., 0] - u[..., 0] * v[..., 2],
-                     u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]], axis=-1)
+    out = np.empty(np.broadcast_shapes(u.shape, v.shape))
+    out[..., 0] = u[..., 1] * v[..., 2] - u[..., 2] * v[..., 1]
+    out[..., 1] = u[..., 2] * v[..., 0] - u[..., 0] * v[..., 2]
+    out[..., 2] = u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+    return out
+
+
+def _about(axis, angle):
+    """Unit quaternions ``(..., 4)`` of the rotations by ``angle (...)`` rad about the unit
+    ``axis (..., 3)``."""
+    half = 0.5 * angle
+    out = np.empty(axis.shape[:-1] + (4,))
+    out[..., 0] = np.cos(half)
+    out[..., 1:] = np.sin(half)[..., None] * axis
+    return out
+
+
+def _multiply(a, b):
+    """Hamilton products ``a b`` of quaternions ``(..., 4)`` (``quat.multiply``'s numbers,
+    written into one array)."""
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = aw * bw - ax * bx - ay * by - az * bz
+    out[..., 1] = aw * bx + ax * bw + ay * bz - az * by
+    out[..., 2] = aw * by - ax * bz + ay * bw + az * bx
+    out[..., 3] = aw * bz + ax * by - ay * bx + az * bw
+    return out
 
 
 def _norms(v):

@@ -50,6 +50,11 @@ from .leg_ik import Legs, leg_length
 from .root_features import CONTACT_COLUMN, RootData, from_heading_frame, with_heading
 
 
+#: A foot whose ankle is this close to its target is left as it is (m): a single planted foot
+#: is where the root put it, and no IK is needed.
+IK_TOLERANCE_M = 1e-3
+
+
 @dataclass(frozen=True)
 class RootSettings:
     """The root solver's parameters (chosen on the validation takes, docs/root-motion.md).
@@ -300,7 +305,8 @@ class RootSolver:
                     target[1] -= lowest
                     acts = True
                 targets.append(target)
-                active.append(acts)
+                active.append(acts and sum((g - a) ** 2 for g, a in zip(target, ankle))
+                              > IK_TOLERANCE_M ** 2)
         return np.array(targets).reshape(-1, 2, 3), np.array(active).reshape(-1, 2)
 
     def _lock(self, f, p, point, joints):

@@ -215,7 +215,7 @@ def test_the_synthesized_walk_travels_and_stands_on_the_floor(package, database)
         positions, _ = legs.kinematics(track.poses)
         lowest = (positions[:, legs.points, 1] + track.root_positions[:, None, 1]).min(axis=1)
         floors = package.foot_heights * legs.length
-        assert lowest.min() > floors.min() - 1e-6  # never below the floor
+        assert lowest.min() > floors.min() - 1e-3  # never below the floor (IK within 1 mm)
         assert np.median(lowest) == pytest.approx(floors.min(), abs=0.03)  # and on it
 
 
