@@ -67,7 +67,7 @@ class RootSettings:
     the offline zero-phase smoothing of velocity, turning and height."""
 
     contact_on: float = 0.2
-    contact_off: float = 0.2
+    contact_off: float = 0.15
     airborne_half_life: float = 0.2
     release_half_life: float = 0.08
     offline_window: float = 0.1
