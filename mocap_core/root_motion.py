@@ -136,9 +136,9 @@ class TrackState:
     planted frame and the frames since; the root's height offset at the last contact and the
     frames since."""
 
-    def __init__(self):
+    def __init__(self, heading=0.0):
         self.frame = 0
-        self.heading = 0.0
+        self.heading = float(heading)
         self.horizontal = np.zeros(2)
         self.rel = None  # (2, 2, 3) the last frame's contact points about the root
         self.planted = [False, False]
@@ -174,9 +174,10 @@ class RootSolver:
         self.release = 0.5 ** (1.0 / (self.settings.release_half_life * self.fps))
         self.reset()
 
-    def reset(self):
-        """A new track: at the origin, facing +Z, every foot free."""
-        self.state = TrackState()
+    def reset(self, heading=0.0):
+        """A new track: at the origin, facing ``heading`` rad from +Z towards +X (0: +Z, how a
+        performer starting in the calibration's standing pose faces), every foot free."""
+        self.state = TrackState(heading)
 
     # ------------------------------------------------------------------------ inputs
     def inputs(self, matched):
@@ -405,11 +406,12 @@ class RootMotionSynthesizer:
         """The synthesizer's matcher parts (trunk first), ``[]`` for a model without them."""
         return self.synthesizer.matchers() if self.solver is not None else []
 
-    def reset(self):
-        """A new track from the origin (the synthesizer forgets its past too)."""
+    def reset(self, heading=0.0):
+        """A new track from the origin, facing ``heading`` rad (0: +Z; see
+        :meth:`RootSolver.reset`); the synthesizer forgets its past too."""
         self.synthesizer.reset()
         if self.solver is not None:
-            self.solver.reset()
+            self.solver.reset(heading)
 
     def step(self, c):
         """One sensor frame ``c (C,) float32`` g -> :class:`RootFrame`."""

@@ -356,3 +356,14 @@ def test_synthesize_writes_the_root_into_the_bvh(package, database, tmp_path):
     toes = [walked.skeleton.index(name) for name in ("LeftToeBase", "RightToeBase")]
     assert np.median(positions[:, toes, 1].min(axis=1)) == pytest.approx(
         package.foot_heights[[1, 3]].min() * leg_length(package.skeleton), abs=0.03)  # floor
+
+
+def test_a_track_starts_facing_the_heading_it_is_given(package, database):
+    frames = take_frames(database, "07_01")
+    live = RootMotionSynthesizer(package)
+    ahead = live.run(frames).root_positions[-1]
+    live.reset(heading=np.pi / 2)  # facing +X
+    turned = live.run(frames).root_positions[-1]
+    assert np.hypot(*turned[[0, 2]]) == pytest.approx(np.hypot(*ahead[[0, 2]]), rel=1e-6)
+    assert np.arctan2(turned[0], turned[2]) == pytest.approx(
+        np.arctan2(ahead[0], ahead[2]) + np.pi / 2, abs=1e-6)
