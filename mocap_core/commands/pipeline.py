@@ -60,6 +60,7 @@ def run_demo(args):
     from ..evaluation.takes import load_split, load_test_takes, split_take_paths
     from ..methods.registry import MEAN_METHOD, METHODS
     from ..modelfile import save_model
+    from ..root_motion import synthesize_take
     from ..sensorfile import write_sensor_csv
     from ..training.fit import fit_package
     from .model import posed_motion
@@ -90,8 +91,9 @@ def run_demo(args):
     sensors_path, synthesized_path = outputs["sensors"], outputs["synthesized"]
     captured_path = outputs["captured"]
     write_sensor_csv(sensors_path, times, frames, package.layout.names, overwrite=True)
-    poses = package.model.synthesizer().run(frames)
-    write_bvh(synthesized_path, posed_motion(package, poses, package.fps, args.take))
+    track = synthesize_take(package, frames)
+    write_bvh(synthesized_path, posed_motion(package, track.poses, package.fps, args.take,
+                                             track.root_positions))
     write_bvh(captured_path, take.motion.resample(package.fps))
 
     mean = fit_package(MEAN_METHOD, database, source=outputs["database"].name)
