@@ -367,3 +367,22 @@ def test_a_track_starts_facing_the_heading_it_is_given(package, database):
     assert np.hypot(*turned[[0, 2]]) == pytest.approx(np.hypot(*ahead[[0, 2]]), rel=1e-6)
     assert np.arctan2(turned[0], turned[2]) == pytest.approx(
         np.arctan2(ahead[0], ahead[2]) + np.pi / 2, abs=1e-6)
+
+
+def test_legs_without_toes_stand_on_their_feet_and_no_legs_stay_in_place():
+    from mocap_core.skeleton import Skeleton
+
+    names = ["Hips", "LeftUpLeg", "LeftLeg", "LeftFoot", "RightUpLeg", "RightLeg", "RightFoot",
+             "Spine"]
+    parents = [-1, 0, 1, 2, 0, 4, 5, 0]
+    offsets = [[0, 1, 0], [0.1, 0, 0], [0, -0.45, 0], [0, -0.4, 0], [-0.1, 0, 0],
+               [0, -0.45, 0], [0, -0.4, 0], [0, 0.2, 0]]
+    skeleton = Skeleton(names, parents, offsets)
+    legs = Legs(skeleton, names)
+    assert leg_length(skeleton) == pytest.approx(0.85)
+    feet = [legs.joints[row] for row in legs.points]
+    assert feet == [3, 3, 6, 6]  # each foot stands in for its missing toe
+    positions, _ = legs.kinematics(quat.identity((1, len(names))).reshape(1, -1))
+    assert positions[0, legs.points, 1] == pytest.approx([-0.85] * 4)
+    with pytest.raises(ValueError, match="two legs"):
+        Legs(Skeleton(["Hips", "Spine"], [-1, 0], [[0, 1, 0], [0, 0.2, 0]]), ["Hips"])
