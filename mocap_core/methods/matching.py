@@ -60,7 +60,7 @@ from .features import FeatureExtractor, take_ranges
 from .neighbours import (ListIndex, NeighbourIndex, cached_index, check_lists, coarse_lists,
                          squared_distances_of)
 from .synthesis import FilteredSearchSynthesizer
-from ..root_features import ROOT_ARRAYS, check_root_rows, database_root
+from ..root_features import ROOT_ARRAYS, ROOT_COLUMNS, check_root_rows
 
 #: Trajectory costs below this count as this (the blend weights are ``1 / cost``).
 MIN_COST = 1e-9
@@ -181,7 +181,9 @@ class MotionMatchingModel(Estimator):
         self.index_centroids_ = np.asarray(centroids, dtype=np.float32)
         self.index_order_ = np.asarray(order, dtype=np.int32)
         self.index_starts_ = np.asarray(starts, dtype=np.int64)
-        self.root_motion_ = database_root(data.source)[0]
+        self.root_motion_ = (np.zeros((0, len(ROOT_COLUMNS)), dtype=np.float16)
+                             if data.root_motion is None else
+                             np.asarray(data.root_motion, dtype=np.float16))
 
     def _lists_for(self, n):
         """Inverted lists for ``n`` database frames: ``index_lists``, or by default
