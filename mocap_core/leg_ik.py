@@ -220,17 +220,23 @@ def compose(a, b):
     return np.matmul(a, b)
 
 
+#: The cross-product matrix of ``u``: ``u``'s entries (``_SKEW_TAKE``, 3: a zero) by signs.
+_SKEW_TAKE = np.array([[3, 2, 1], [2, 3, 0], [1, 0, 3]])
+_SKEW_SIGNS = np.array([[0.0, -1.0, 1.0], [1.0, 0.0, -1.0], [-1.0, 1.0, 0.0]])
+#: The left-multiplication matrix of a quaternion ``a`` (``a b = L(a) b``): its entries by signs.
+_HAMILTON_TAKE = np.array([[0, 1, 2, 3], [1, 0, 3, 2], [2, 3, 0, 1], [3, 2, 1, 0]])
+_HAMILTON_SIGNS = np.array([[1.0, -1.0, -1.0, -1.0], [1.0, 1.0, -1.0, 1.0],
+                            [1.0, 1.0, 1.0, -1.0], [1.0, -1.0, 1.0, 1.0]])
+
+
 def axis_angle_matrices(axis, angle):
     """Rotation matrices ``(..., 3, 3)`` by ``angle (...)`` rad about unit ``axis (..., 3)``
-    (Rodrigues)."""
+    (Rodrigues: ``I + sin K + (1 - cos) K K``, ``K`` the axis's cross-product matrix)."""
     axis = np.asarray(axis, dtype=np.float64)
-    c, s = np.cos(angle)[..., None, None], np.sin(angle)[..., None, None]
-    x, y, z = axis[..., 0], axis[..., 1], axis[..., 2]
-    k = np.zeros(axis.shape[:-1] + (3, 3))
-    k[..., 0, 1], k[..., 0, 2], k[..., 1, 2] = -z, y, -x
-    k[..., 1, 0], k[..., 2, 0], k[..., 2, 1] = z, -y, x
-    outer = axis[..., :, None] * axis[..., None, :]
-    return c * np.eye(3) + s * k + (1.0 - c) * outer
+    padded = np.concatenate([axis, np.zeros(axis.shape[:-1] + (1,))], axis=-1)
+    k = padded[..., _SKEW_TAKE] * _SKEW_SIGNS
+    angle = np.asarray(angle, dtype=np.float64)[..., None, None]
+    return np.eye(3) + np.sin(angle) * k + (1.0 - np.cos(angle)) * np.matmul(k, k)
 
 
 def _transposed(m):
@@ -239,11 +245,7 @@ def _transposed(m):
 
 def _cross(u, v):
     """Cross products of ``u, v (..., 3)`` (numpy's ``cross`` costs more per call)."""
-    out = np.empty(np.broadcast_shapes(u.shape, v.shape))
-    out[..., 0] = u[..., 1] * v[..., 2] - u[..., 2] * v[..., 1]
-    out[..., 1] = u[..., 2] * v[..., 0] - u[..., 0] * v[..., 2]
-    out[..., 2] = u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
-    return out
+    return u[..., [1, 2, 0]] * v[..., [2, 0, 1]] - u[..., [2, 0, 1]] * v[..., [1, 2, 0]]
 
 
 def _about(axis, angle):
@@ -257,16 +259,9 @@ def _about(axis, angle):
 
 
 def _multiply(a, b):
-    """Hamilton products ``a b`` of quaternions ``(..., 4)`` (``quat.multiply``'s numbers,
-    written into one array)."""
-    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = aw * bw - ax * bx - ay * by - az * bz
-    out[..., 1] = aw * bx + ax * bw + ay * bz - az * by
-    out[..., 2] = aw * by - ax * bz + ay * bw + az * bx
-    out[..., 3] = aw * bz + ax * by - ay * bx + az * bw
-    return out
+    """Hamilton products ``a b`` of quaternions ``(..., 4)``, as ``L(a) b`` (quaternion by
+    quaternion: a row gets the same numbers alone or in a batch)."""
+    return np.matmul(a[..., _HAMILTON_TAKE] * _HAMILTON_SIGNS, b[..., None])[..., 0]
 
 
 def _norms(v):
