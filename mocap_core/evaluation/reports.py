@@ -48,11 +48,12 @@ ROOT_TABLE_COLUMNS = (
 #: float are the same for every seed.
 TRUTH_KEYS = ("jitter_ground_truth", "jitter_ground_truth_m_s3", "foot_skate_capture_cm_s",
               "foot_float_capture_cm")
-#: What the text tables say about their units (three lines).
+#: What the text tables say about their units (four lines).
 UNITS_NOTE = ("Angles in deg; jitter mm/f^3 in mm/frame^3. The second table of each set: the "
               "field's metrics\nas TransPose and PIP define them (SIP error, global angle, "
-              "position error, jitter). The third: the root\nand the feet (travel per 2 s "
-              "window, height about the median, planted feet's skate and float).")
+              "position error, jitter).\nThe third: the root and the feet (travel per 2 s "
+              "window, height about the median, planted feet's\nskate and float, and the capture's "
+              "own; the body angle with the feet planted).")
 #: Said after the seeds when the tables show a spread.
 _SPREAD_NOTE = " (± is the std across seeds)"
 
