@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from mocap_core import quat
-from mocap_core.build import build_database, read_take
+from mocap_core.build import read_take
 from mocap_core.data import default_takes
 from mocap_core.evaluation import root_metrics
 from mocap_core.foot_contacts import ContactSwitch, offline_contacts, planted
@@ -34,8 +34,8 @@ def walk():
 
 
 @pytest.fixture(scope="module")
-def database():
-    return build_database([take_path(clip) for clip in CLIPS], progress=False)
+def database(take_database):
+    return take_database(*CLIPS)
 
 
 @pytest.fixture(scope="module")
