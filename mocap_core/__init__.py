@@ -12,6 +12,8 @@ The public API (what scripts and the Blender add-on use; everything else is inte
   :func:`read_take`, :func:`default_takes` (the embedded CMU takes);
 - methods and models: :data:`METHODS`, :data:`DEFAULT_METHOD`, :func:`create_model`,
   :func:`fit_package`, :class:`ModelPackage`, :func:`save_model`, :func:`load_model`;
+- solving a recorded take: :func:`solve_take` (offline, looking ahead, or exactly as Live),
+  :class:`TakeSolution`;
 - evaluation: :func:`load_split`, :func:`split_take_paths`, :func:`load_test_takes`,
   :func:`simulation_seeds`, :func:`evaluate_packages`, :func:`format_comparison`,
   :func:`markdown_table`;
@@ -39,6 +41,7 @@ _EXPORTS = {
     "create_model": ".methods.registry",
     "fit_package": ".training.fit",
     "ModelPackage": ".modelfile", "save_model": ".modelfile", "load_model": ".modelfile",
+    "solve_take": ".solve", "TakeSolution": ".solve",
     "load_split": ".evaluation.takes", "split_take_paths": ".evaluation.takes",
     "load_test_takes": ".evaluation.takes",
     "evaluate_packages": ".evaluation.runner", "simulation_seeds": ".evaluation.runner",

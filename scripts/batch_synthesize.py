@@ -14,7 +14,9 @@ default startup scene is used)::
         --sensors TAKE.csv --armature Armature --output OUT.blend
 
 Each ``--sensors`` file becomes one action on its own NLA track of the armature, keyed from
-the scene's start frame at the scene's frame rate (one key per sensor frame). Action names:
+the scene's start frame at the scene's frame rate (one key per sensor frame). Each take is
+solved offline as a whole (``guided``, ``parts``, ``match``: looking ahead over the take), or,
+with ``--causal``, exactly as Live gives it. Action names:
 ``--action NAME`` for a single take, ``NAME_<file stem>`` for several; default the file stem.
 Each take's readings are turned into the model's mounting first (``mounts.apply_mounts``): with
 ``--mounts MOUNTS.json`` (from ``calibrate``) for every take, else with each take's own mounts
@@ -71,6 +73,8 @@ def parse_args(arguments):
     parser.add_argument("--captured", type=Path, default=None, metavar="TAKE.bvh",
                         help="also key this captured take on its own skeleton, beside the "
                              "synthesized armature, to compare")
+    parser.add_argument("--causal", action="store_true",
+                        help="solve each take as Live does (default: the offline solve)")
     parser.add_argument("--jobs", type=int, default=None, metavar="N",
                         help="local processes synthesizing takes at once (default: every core)")
     args = parser.parse_args(arguments)
@@ -204,7 +208,7 @@ def synthesized_takes(args):
 
     chosen = None if args.mounts is None else str(args.mounts)
     return map_in_order(take_poses, [str(path) for path in args.sensors], jobs=args.jobs,
-                        shared=(str(args.model), chosen),
+                        shared=(str(args.model), chosen, args.causal),
                         costs=[file_size(path) for path in args.sensors])
 
 
@@ -214,23 +218,23 @@ def file_size(path):
     return path.stat().st_size if path.is_file() else 0
 
 
-def take_poses(model_and_mounts, csv_path):
-    """Poses ``(n, 4K)`` of one sensor CSV, with the model file and the ``--mounts`` file (or
-    None: the take's own, if any) of ``model_and_mounts``, as the bake synthesizes them (numpy
+def take_poses(shared, csv_path):
+    """Poses ``(n, 4K)`` of one sensor CSV, with the model file, the ``--mounts`` file (or
+    None: the take's own, if any) and ``--causal`` of ``shared``, as the bake solves them (numpy
     only, no Blender): runs in worker processes too, where it first imports the repository's
     core."""
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from repo_package import import_repository_package
 
     import_repository_package()
-    from lowcost_mocap.mocap_core import load_model, read_sensor_csv
+    from lowcost_mocap.mocap_core import load_model, read_sensor_csv, solve_take
     from lowcost_mocap.mocap_core.mounts import apply_mounts, take_mounts
 
-    model_path, chosen = model_and_mounts
+    model_path, chosen, causal = shared
     package = load_model(model_path)
     mounts, _ = take_mounts(csv_path, package.layout, chosen)
     frames = read_sensor_csv(csv_path, layout=package.layout).frames
-    return package.model.synthesizer().run(apply_mounts(frames, package.layout, mounts))
+    return solve_take(package, apply_mounts(frames, package.layout, mounts), causal=causal).poses
 
 
 def main(argv=None):

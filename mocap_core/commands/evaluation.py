@@ -26,7 +26,9 @@ def register(subparsers):
                     "BVH takes get sensors simulated with seeds 1001, 1002, ... through a "
                     "perturbed sensor layout (mounts moved 3 cm, turned 5 deg), by the "
                     "project's own simulation or the one --simulation names; database takes "
-                    "use their stored readings.")
+                    "use their stored readings. Each take is solved offline as a whole "
+                    "(guided, parts, match: looking ahead), or as Live with --causal; the "
+                    "report says which.")
     evaluate.add_argument("model", type=Path, metavar="MODEL.npz", help="model file")
     _add_common(evaluate)
     evaluate.set_defaults(func=run_evaluate)
@@ -46,9 +48,10 @@ def register(subparsers):
 
     bench = subparsers.add_parser(
         "bench", help="measure synthesis latency, throughput, load time and memory",
-        description="Per-frame latency of synthesizer.step (median, 99th percentile), offline "
-                    "throughput of synthesizer.run, model load time and peak memory, on sensor "
-                    "frames simulated from embedded test takes.")
+        description="Per-frame latency of synthesizer.step (median, 99th percentile), the "
+                    "throughput of the causal synthesizer.run and of the offline solve of a "
+                    "whole take, model load time and peak memory, on sensor frames simulated "
+                    "from embedded test takes.")
     bench.add_argument("model", type=Path, metavar="MODEL.npz", help="model file")
     bench.add_argument("--frames", type=int, default=3000,
                        help="sensor frames to synthesize (default 3000)")
@@ -68,6 +71,9 @@ def _add_common(parser):
     parser.add_argument("--mounts", type=Path, metavar="MOUNTS.json",
                         help="sensor mounts from calibrate, applied to every take's readings "
                              "(simulated or stored) before synthesis")
+    parser.add_argument("--causal", action="store_true",
+                        help="solve each take as Live does, frame by frame without looking "
+                             "ahead (default: the offline solve of the methods that have one)")
     parser.add_argument("--simulation", "--simulator", choices=SIMULATIONS, default="ideal",
                         help="how BVH takes are simulated: ideal (default: the project's own "
                              "simulation), other (another plausible simulation that no "
@@ -104,7 +110,7 @@ def _evaluate(packages, labels, args):
     mounts = None if args.mounts is None else Mounts.load(args.mounts, packages[0].layout)
     result = evaluate_packages(packages, takes, seeds, labels=labels, progress=True,
                                mounts=mounts, simulation=simulation_named(args.simulation),
-                               jobs=args.jobs, scheduler=args.scheduler)
+                               jobs=args.jobs, scheduler=args.scheduler, causal=args.causal)
     if args.plot is not None:
         plot_frame_errors(result, args.plot)
         print(f"wrote {args.plot}")

@@ -103,10 +103,12 @@ def _dest(flag):
 def _register_synthesize(subparsers):
     parser = subparsers.add_parser(
         "synthesize", help="synthesize a BVH from sensor frames with a model",
-        description="Run a model's online synthesizer over sensor frames, frame by frame as in "
-        "live use, and write the motion as BVH on the model's skeleton (root at the model's rest "
-        "position, frame rate of the input). SENSORS is a sensor CSV (columns reordered to the "
-        "model's layout) or a database .npz (all its frames, or one take with --take).",
+        description="Solve sensor frames with a model and write the motion as BVH on the "
+        "model's skeleton (root at the model's rest position, frame rate of the input). The "
+        "take is solved offline as a whole (guided, parts, match: looking ahead over the take; "
+        "the other methods frame by frame), or exactly as Live with --causal. SENSORS is a "
+        "sensor CSV (columns reordered to the model's layout) or a database .npz (all its "
+        "frames as one take, or one take with --take).",
     )
     parser.add_argument("model", type=Path, metavar="MODEL.npz", help="model file")
     parser.add_argument("sensors", type=Path, metavar="SENSORS",
@@ -114,9 +116,13 @@ def _register_synthesize(subparsers):
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="OUT.bvh",
                         help="BVH file to write")
     parser.add_argument("--take", metavar="NAME", help="database input: synthesize this take only")
+    parser.add_argument("--causal", action="store_true",
+                        help="solve as Live does, frame by frame without looking ahead (default: "
+                             "the offline solve of the methods that have one)")
     parser.add_argument("--smoothing", type=non_negative_float, metavar="S",
                         help="half-life in s of the output's causal exponential smoothing "
-                             "(knn, mean, wknn: default 0, none; match, parts: the model's)")
+                             "(knn, mean, wknn: default 0, none; match, parts, guided: the "
+                             "model's); with --causal for guided, parts and match")
     parser.add_argument("--history-weight", type=unit_interval, metavar="W",
                         help="lle/pca: weight of the quadratic history prediction (default 0.3)")
     parser.add_argument("--mounts", type=Path, metavar="MOUNTS.json",
@@ -202,13 +208,30 @@ def run_synthesize(args):
               f"{package.fps:g} fps", file=sys.stderr)
     mounts, mounts_file = _synthesis_mounts(args, package)
     frames = apply_mounts(frames, package.layout, mounts)
-    synthesizer = package.model.synthesizer(**_synthesis_options(package.model, args))
-    poses = synthesizer.run(frames)
+    poses, solve = _solved_poses(package, frames, args)
     motion = posed_motion(package, poses, fps, name)
     write_bvh(args.output, motion)
     print(f"wrote {args.output}: {motion.n_frames} frames at {fps:g} fps, "
-          f"{len(package.joint_names)} joints synthesized by {package.method} from {args.sensors}"
-          + (f", mounts from {mounts_file}" if mounts_file else ""))
+          f"{len(package.joint_names)} joints synthesized by {package.method} ({solve} solve) "
+          f"from {args.sensors}" + (f", mounts from {mounts_file}" if mounts_file else ""))
+
+
+def _solved_poses(package, frames, args):
+    """``(poses (n, 4K), "offline" or "causal")`` of ``synthesize``: :func:`~mocap_core.solve.
+    solve_take`, or with synthesizer options (``--smoothing``, ``--history-weight``) the
+    causal synthesizer they configure; MocapError for such an option on the offline solve."""
+    from ..solve import CAUSAL, solve_kind, solve_take
+
+    options = _synthesis_options(package.model, args)
+    if options and solve_kind(package.model, args.causal) != CAUSAL:
+        flags = ", ".join("--" + name.replace("_", "-") for name in options)
+        raise MocapError(f"synthesize: {flags} sets the causal synthesizer of {package.method}; "
+                         f"add --causal (the offline solve smooths with its own zero-phase "
+                         f"filter)")
+    if options:
+        return package.model.synthesizer(**options).run(frames), CAUSAL
+    solution = solve_take(package, frames, causal=args.causal)
+    return solution.poses, solution.solve
 
 
 def _synthesis_mounts(args, package):

@@ -3,7 +3,9 @@
 Figures are measured and printed, never asserted (speed targets are checked by reading them):
 on the 2-core machine with the default model of all the embedded takes the per-frame latency
 should have a median of at most :data:`TARGET_MEDIAN_MS` and a 99th percentile of at most
-:data:`TARGET_P99_MS`, and offline synthesis should reach :data:`TARGET_RUN_FPS`.
+:data:`TARGET_P99_MS`, and the offline solve of a whole take (:func:`~mocap_core.solve.
+solve_take`) should reach :data:`TARGET_OFFLINE_FPS` (issue 20; the causal ``run``'s target
+was :data:`TARGET_RUN_FPS`).
 
 The input is realistic: sensor frames simulated from the embedded test takes of the fixed split
 (``data/splits.json``), through the model's own layout, with a seed no training take used.
@@ -17,8 +19,9 @@ import numpy as np
 
 TARGET_MEDIAN_MS = 0.5
 TARGET_P99_MS = 2.0
-#: Offline throughput target, frames/s.
+#: Throughput targets of the causal ``run`` and of the offline solve, frames/s.
 TARGET_RUN_FPS = 5000.0
+TARGET_OFFLINE_FPS = 5000.0
 BENCH_SEED = 4242
 WARMUP_FRAMES = 50
 LOAD_REPEATS = 5
@@ -92,9 +95,12 @@ def benchmark_model(path, n_frames=3000):
     Keys: ``model`` (path), ``method``, ``training_frames`` (from the file's metadata, ``None``
     if unrecorded), ``frames`` (synthesized), ``load_ms`` (median of 5 loads),
     ``step_median_ms``, ``step_p99_ms``, ``step_max_ms`` (per-frame ``step``), ``run_fps``
-    (offline ``run`` throughput, frames/s), ``peak_traced_mib`` (tracemalloc peak of load + run),
-    ``max_rss_mib`` (the process's peak resident set so far), and the targets
-    ``target_median_ms``, ``target_p99_ms``, ``target_run_fps``.
+    (the causal ``run``'s throughput, frames/s), ``offline_fps`` (the offline solve's,
+    :func:`~mocap_core.solve.solve_take` of the frames as one take, after one warm-up solve of
+    :data:`WARMUP_FRAMES`; the causal ``run``'s for a method without one), ``offline_solve``
+    (``"offline"`` or ``"causal"``: which it was), ``peak_traced_mib`` (tracemalloc peak of load
+    + run), ``max_rss_mib`` (the process's peak resident set so far), and the targets
+    ``target_median_ms``, ``target_p99_ms``, ``target_run_fps``, ``target_offline_fps``.
     """
     from ..modelfile import load_model
 
@@ -106,6 +112,7 @@ def benchmark_model(path, n_frames=3000):
     start = time.perf_counter()
     synthesizer.run(frames)
     run_seconds = time.perf_counter() - start
+    offline_seconds, solve = offline_seconds_of(package, frames)
     training_frames = package.metadata.get("frames")
     return {
         "model": str(path),
@@ -117,12 +124,26 @@ def benchmark_model(path, n_frames=3000):
         "step_p99_ms": float(np.percentile(latencies, 99)),
         "step_max_ms": float(latencies.max()),
         "run_fps": float(len(frames) / run_seconds),
+        "offline_fps": float(len(frames) / offline_seconds),
+        "offline_solve": solve,
         "peak_traced_mib": _peak_traced_mib(path, frames),
         "max_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "target_median_ms": TARGET_MEDIAN_MS,
         "target_p99_ms": TARGET_P99_MS,
         "target_run_fps": TARGET_RUN_FPS,
+        "target_offline_fps": TARGET_OFFLINE_FPS,
     }
+
+
+def offline_seconds_of(package, frames):
+    """``(wall time (s) of solve_take(package, frames), its solve)``, after one warm-up solve
+    of the first :data:`WARMUP_FRAMES` frames."""
+    from ..solve import solve_take
+
+    solve_take(package, frames[:WARMUP_FRAMES])
+    start = time.perf_counter()
+    solution = solve_take(package, frames)
+    return time.perf_counter() - start, solution.solve
 
 
 def _verdict(value, target):
@@ -143,9 +164,10 @@ def format_benchmark(figures):
         f"{figures['target_p99_ms']:g} ms: "
         f"{_verdict(figures['step_p99_ms'], figures['target_p99_ms'])}); "
         f"max {figures['step_max_ms']:.3f} ms",
-        f"offline run     {figures['run_fps']:.0f} frames/s  (target >= "
-        f"{figures['target_run_fps']:,.0f}: "
-        f"{_verdict(figures['target_run_fps'], figures['run_fps'])})",
+        f"causal run      {figures['run_fps']:.0f} frames/s  (the live loop over a take)",
+        f"offline solve   {figures['offline_fps']:.0f} frames/s  ({figures['offline_solve']}; "
+        f"target >= {figures['target_offline_fps']:,.0f}: "
+        f"{_verdict(figures['target_offline_fps'], figures['offline_fps'])})",
         f"model load      {figures['load_ms']:.1f} ms",
         f"peak memory     {figures['peak_traced_mib']:.1f} MiB traced (load + run), "
         f"{figures['max_rss_mib']:.0f} MiB max RSS of the process",

@@ -100,7 +100,8 @@ def format_report(report, label=None):
     joints = [[name, _cell(entry, "joint_angle_deg", "{:.2f}", spread, "±")]
               for name, entry in report["per_joint"].items()]
     return "\n".join([
-        f"method {label or report['method']}: {report['frames']} frames per seed, seeds "
+        f"method {label or report['method']} ({report['solve']} solve): {report['frames']} "
+        f"frames per seed, seeds "
         f"{', '.join(str(s) for s in report['seeds'])}{_SPREAD_NOTE if spread else ''}",
         UNITS_NOTE, "",
         _both_tables("overall", [("all takes", report)], spread), "",
@@ -120,9 +121,11 @@ def format_comparison(reports, labels):
         ["body deg by action"] + list(labels),
         [[action] + [_cell(r["per_action"][action], "joint_angle_deg_body", "{:.2f}", False)
                      for r in reports] for action in actions])
+    solves = "; ".join(f"{label}: {report['solve']}" for label, report in zip(labels, reports))
     return "\n".join([f"seeds {', '.join(str(s) for s in reports[0]['seeds'])}; "
                       f"{reports[0]['frames']} frames per seed{_SPREAD_NOTE if spread else ''}",
-                      UNITS_NOTE, "", overall,
+                      f"solve (offline: each take as a whole, looking ahead; causal: as Live): "
+                      f"{solves}", UNITS_NOTE, "", overall,
                       "", per_action])
 
 

@@ -22,8 +22,8 @@ DEFAULT_SEEDS = (1001, 1002, 1003)
 SCALAR_METRICS = ("normalized_rms", "joint_angle_deg", "joint_angle_deg_body", "root_tilt_deg",
                   "jitter", "jitter_ground_truth", "sip_deg", "global_angle_deg",
                   "position_error_cm", "jitter_m_s3", "jitter_ground_truth_m_s3")
-REPORT_KEYS = SCALAR_METRICS + ("frames", "method", "per_take", "per_joint", "per_action",
-                                "seeds", "spread")
+REPORT_KEYS = SCALAR_METRICS + ("frames", "method", "solve", "per_take", "per_joint",
+                                "per_action", "seeds", "spread")
 
 
 @dataclass
@@ -158,7 +158,7 @@ def training_seeds(package):
 
 
 def evaluate_packages(packages, takes, seeds=DEFAULT_SEEDS, labels=None, progress=False,
-                      mounts=None, simulation=None, jobs=1, scheduler=None):
+                      mounts=None, simulation=None, jobs=1, scheduler=None, causal=False):
     """Evaluate several models on the same takes and seeds -> :class:`Evaluation`.
 
     ``packages``: :class:`~mocap_core.modelfile.ModelPackage` list; ``takes``:
@@ -173,10 +173,13 @@ def evaluate_packages(packages, takes, seeds=DEFAULT_SEEDS, labels=None, progres
     of ``sensing.catalogue``, e.g. ``simulation_named("other")``; None: the project's own).
     ``jobs`` (local processes, ``None``: every core) or ``scheduler`` (a Dask scheduler's
     address) spread the takes (:mod:`~mocap_core.parallel`); the figures are the same
-    whichever way.
+    whichever way. ``causal``: every take solved as Live would (``solve_take(...,
+    causal=True)``) instead of by the offline solve of the methods that have one; each report's
+    ``solve`` says which it was.
     """
     from ..parallel import map_in_order
     from ..progress import Progress
+    from ..solve import solve_kind
 
     if not all(isinstance(t, TestTake) for t in takes):
         takes = load_test_takes(takes)
@@ -190,7 +193,7 @@ def evaluate_packages(packages, takes, seeds=DEFAULT_SEEDS, labels=None, progres
         mounts.check(package.layout)
     names = _unique_names(takes)
     errors = [[[None] * len(takes) for _ in seeds] for _ in packages]
-    work = TakeWork(packages, seeds, mounts, simulation)
+    work = TakeWork(packages, seeds, mounts, simulation, causal)
     with Progress(len(takes), "evaluate", enabled=progress) as bar:
         done = map_in_order(_take_errors_of, takes, jobs=jobs, scheduler=scheduler, shared=work,
                             costs=[take.n_frames for take in takes])
@@ -199,7 +202,7 @@ def evaluate_packages(packages, takes, seeds=DEFAULT_SEEDS, labels=None, progres
                 for s, take_errors in enumerate(per_seed):
                     errors[m][s][t] = take_errors
             bar.update(1, item=take.name)
-    reports = [_report(package, names, takes, seeds, per_seed)
+    reports = [_report(package, names, takes, seeds, per_seed, solve_kind(package.model, causal))
                for package, per_seed in zip(packages, errors)]
     frame_errors = {name: [{"normalized_rms": per_seed[0][t]["normalized_rms"],
                             "joint_angle_deg_body": per_seed[0][t]["joint_angle_deg_body"]}
@@ -213,18 +216,21 @@ def evaluate_packages(packages, takes, seeds=DEFAULT_SEEDS, labels=None, progres
 class TakeWork:
     """What every take of one evaluation is measured with (sent with every take to a local
     process, once to each Dask worker): the model packages, the simulation seeds, the mounts
-    (or None) and the simulation of the BVH takes (None: the project's own)."""
+    (or None), the simulation of the BVH takes (None: the project's own) and whether the takes
+    are solved causally (as Live) rather than offline."""
 
     packages: list
     seeds: list
     mounts: object
     simulation: object = None
+    causal: bool = False
 
 
 def _take_errors_of(work, take):
     """Per-frame errors of one held-out ``take``: ``[per model [per seed errors]]`` (a
     database take's stored readings count for every seed)."""
     from ..mounts import apply_mounts
+    from ..solve import solve_take
 
     errors = [[None] * len(work.seeds) for _ in work.packages]
     truth = [_truth(package, take) for package in work.packages]
@@ -239,7 +245,7 @@ def _take_errors_of(work, take):
                 readings[key] = apply_mounts(take.sensor_frames(package.layout, package.fps,
                                                                 seed, work.simulation),
                                              package.layout, work.mounts)
-            q_synth = package.model.synthesizer().run(readings[key])
+            q_synth = solve_take(package, readings[key], causal=work.causal).poses
             _check_frames(take, q_synth, truth[m][0])
             errors[m][s] = _take_errors(package, q_synth, *truth[m])
     return errors
@@ -258,13 +264,13 @@ def _check_frames(take, q_synth, q_true):
                          f"poses for {q_true.shape} true ones")
 
 
-def compare_packages(packages, takes, seeds=DEFAULT_SEEDS):
+def compare_packages(packages, takes, seeds=DEFAULT_SEEDS, causal=False):
     """Reports of several models on the same takes and readings -> ``list[dict]`` (one
     :func:`evaluate_takes` report per model, in order)."""
-    return evaluate_packages(packages, takes, seeds).reports
+    return evaluate_packages(packages, takes, seeds, causal=causal).reports
 
 
-def evaluate_takes(package, takes, seeds=DEFAULT_SEEDS):
+def evaluate_takes(package, takes, seeds=DEFAULT_SEEDS, causal=False):
     """Evaluate one model on held-out takes over several simulation seeds -> report dict.
 
     ``package``: :class:`~mocap_core.modelfile.ModelPackage`; ``takes``: :class:`TestTake` list
@@ -272,7 +278,9 @@ def evaluate_takes(package, takes, seeds=DEFAULT_SEEDS):
     paths (BVH or database, see :func:`load_test_takes`); ``seeds``: simulation seeds (sensors
     of BVH takes simulated with each, through the layout perturbed with that seed).
 
-    Keys (:data:`REPORT_KEYS`): ``method``; ``frames`` (frames per seed); ``seeds``; the scalar
+    Keys (:data:`REPORT_KEYS`): ``method``; ``solve`` (``"offline"``: the take solved as a
+    whole, looking ahead; ``"causal"``: as Live); ``frames`` (frames per seed); ``seeds``; the
+    scalar
     metrics, each the mean over seeds of the value pooled over every frame of every take:
     ``normalized_rms``, ``joint_angle_deg`` (mean geodesic error over all joints), ``joint_angle_
     deg_body`` (all joints but the root), ``root_tilt_deg`` (heading removed), ``jitter`` and
@@ -286,14 +294,15 @@ def evaluate_takes(package, takes, seeds=DEFAULT_SEEDS):
     Undefined values (no root among the joints, a SIP joint missing, takes under 4 frames for
     jitter) are ``None``.
     """
-    return evaluate_packages([package], takes, seeds).reports[0]
+    return evaluate_packages([package], takes, seeds, causal=causal).reports[0]
 
 
-def _report(package, names, takes, seeds, per_seed):
-    """The report of one model from ``per_seed[s][t]`` take errors."""
+def _report(package, names, takes, seeds, per_seed, solve):
+    """The report of one model (solved the ``solve`` way) from ``per_seed[s][t]`` take
+    errors."""
     overall, spread = _across_seeds([_pooled(take_errors) for take_errors in per_seed])
-    report = {"method": package.method, **overall, "frames": _pooled(per_seed[0])["frames"],
-              "seeds": list(seeds), "spread": spread}
+    report = {"method": package.method, "solve": solve, **overall,
+              "frames": _pooled(per_seed[0])["frames"], "seeds": list(seeds), "spread": spread}
     report["per_take"] = {}
     for t, name in enumerate(names):
         mean, take_spread = _across_seeds([_pooled([take_errors[t]]) for take_errors in per_seed])

@@ -101,6 +101,12 @@ class Estimator(Parameterized):
         """What the fitted model learned, one short phrase for summaries ("" if nothing)."""
         return ""
 
+    def offline_solver(self):
+        """The solver of whole recorded takes that looks ahead (an object with ``solve(frames,
+        progress=None) -> (poses, matched)``, :mod:`~.offline`), or None: this method has only
+        its causal synthesizer (the default)."""
+        return None
+
     # -------------------------------------------------------------------------- model file
     def to_arrays(self):
         """The learned arrays by name (plain numeric arrays, see ``arrays``)."""

@@ -113,6 +113,14 @@ class FeatureExtractor:
         """A new streaming extractor (:class:`FeatureStream`) with this extractor's parameters."""
         return FeatureStream(self)
 
+    def take_windows(self, cleaned, low):
+        """The feature windows ``(n, n_features(3 S)) float64`` of one whole take from its
+        cleaned readings and their causal low-pass ``(n, 3 S)`` (:func:`lowpass_take`): what
+        :meth:`transform` gives, within rounding (the offline solve's features)."""
+        frames = self.features_of(cleaned, low)
+        rows = window_rows(len(frames), None, self.entries, self.stride_frames)
+        return frames[rows].reshape(len(frames), -1)
+
     def features_of(self, c, g_lp):
         """Frame features ``(n, 6 S or 9 S)`` of readings ``c (n, 3 S)`` and their low-passed
         ``g_lp (n, 3 S)``, row by row (a row gets the same numbers alone or in a batch)."""
@@ -122,6 +130,103 @@ class FeatureExtractor:
         if self.raw_scale:
             parts.append((c - self.channel_mean) / self.channel_scale * self.raw_scale)
         return np.concatenate(parts, axis=1)
+
+
+class LookaheadExtractor(FeatureExtractor):
+    """The features of a window centred on the frame, for a whole recorded take (``guided``'s
+    look-ahead network): the frame features of :class:`FeatureExtractor` from the zero-phase
+    low-pass (the causal one run forward, then backward over the take), at the frames
+    ``t - reach, ..., t, ..., t + reach``, ``stride`` seconds apart (``reach`` rounded to whole
+    strides), clamped at the take's ends. ``window`` is ``2 reach``; no streaming."""
+
+    def __init__(self, fps, reach=16 / 60, stride=4 / 60, **features):
+        super().__init__(fps, window=2.0 * reach, stride=stride, **features)
+        self.reach_entries = (self.entries - 1) // 2
+        self.entries = 2 * self.reach_entries + 1
+        self.offsets = self.stride_frames * np.arange(-self.reach_entries,
+                                                      self.reach_entries + 1)
+
+    def transform(self, c, takes=None):
+        """Feature windows ``(n, n_features(3 S)) float64`` of ``c (n, 3 S)`` g, take by take."""
+        c = _as_frames(c)
+        out = np.empty((len(c), self.n_features(c.shape[1])))
+        for start, stop in take_ranges(len(c), takes):
+            cleaned = cleaned_readings(c[start:stop])
+            out[start:stop] = self.take_windows(cleaned, lowpass_take(self.b, self.a, cleaned))
+        return out
+
+    def take_windows(self, cleaned, low):
+        """The centred windows ``(n, n_features(3 S)) float64`` of one whole take from its
+        cleaned readings and their causal low-pass ``(n, 3 S)``."""
+        return self.take_windows_of(self.take_frame_features(cleaned, low), 0, len(cleaned))
+
+    def take_frame_features(self, cleaned, low):
+        """The frame features ``(n, 6 S or 9 S)`` of one whole take from the zero-phase low-pass
+        (``low``, the causal one, run backward over the take)."""
+        return self.features_of(cleaned, lowpass_take(self.b, self.a, low[::-1])[::-1])
+
+    def take_windows_of(self, frames, start, stop):
+        """The centred windows ``(stop - start, n_features(3 S)) float64`` of frames
+        ``start:stop`` of a take whose frame features are ``frames (n, F)``."""
+        rows = np.clip(np.arange(start, stop)[:, None] + self.offsets, 0, len(frames) - 1)
+        return frames[rows].reshape(stop - start, -1)
+
+
+#: Frames per matrix product of :func:`lowpass_take`.
+LOWPASS_BLOCK = 64
+
+
+def lowpass_take(b, a, x):
+    """The causal second-order low-pass ``(b (3,), a (3,))`` of a whole take ``x (n, C)``
+    (finite), started at rest on ``x[0]`` as :class:`FilterState` is: the same recursion
+    computed :data:`LOWPASS_BLOCK` frames at a time by matrix products (the block's impulse
+    response and the free response of the state it starts in), so the same numbers within
+    rounding (about 1e-15 g) at a tenth of the frame loop's cost -> ``(n, C) float64``."""
+    x = np.asarray(x, dtype=np.float64)
+    if len(x) == 0:
+        return x.copy()
+    impulse, free, carry, carry_input = _lowpass_blocks(tuple(b), tuple(a), LOWPASS_BLOCK)
+    state = np.stack([(b[1] + b[2] - a[1] - a[2]) * x[0], (b[2] - a[2]) * x[0]])
+    out = np.empty_like(x)
+    for start in range(0, len(x), LOWPASS_BLOCK):
+        block = x[start:start + LOWPASS_BLOCK]
+        m = len(block)
+        out[start:start + m] = impulse[:m, :m] @ block + free[:m] @ state
+        state = carry @ state + carry_input @ block if m == LOWPASS_BLOCK else state
+    return out
+
+
+def _lowpass_blocks(b, a, size):
+    """The matrices of :func:`lowpass_take` for blocks of ``size`` frames: ``impulse (size,
+    size)`` (output of each input), ``free (size, 2)`` (output of the starting state), and the
+    state after the block, ``carry (2, 2)`` times the starting state plus ``carry_input (2,
+    size)`` times the inputs. The filter in state-space form: ``y = b0 x + s0``, ``s' = A s + B
+    x`` with ``A = [[-a1, 1], [-a2, 0]]``, ``B = (b1 - a1 b0, b2 - a2 b0)``."""
+    transition = np.array([[-a[1], 1.0], [-a[2], 0.0]])
+    gain = np.array([b[1] - a[1] * b[0], b[2] - a[2] * b[0]])
+    powers = [np.eye(2)]
+    for _ in range(size):
+        powers.append(transition @ powers[-1])
+    response = np.array([b[0]] + [(powers[k - 1] @ gain)[0] for k in range(1, size)])
+    lag = np.arange(size)[:, None] - np.arange(size)[None, :]
+    impulse = np.where(lag >= 0, response[np.maximum(lag, 0)], 0.0)
+    free = np.array([powers[k][0] for k in range(size)])
+    carry_input = np.stack([powers[size - 1 - k] @ gain for k in range(size)], axis=1)
+    return impulse, free, powers[size], carry_input
+
+
+def cleaned_readings(c, last=None):
+    """``c (n, C)`` float64 with each non-finite value replaced by its channel's previous
+    finite one (``last (C,)`` before the first row; 0 g before any)."""
+    x = np.asarray(c, dtype=np.float64)
+    finite = np.isfinite(x)
+    if finite.all():
+        return x
+    last = np.zeros(x.shape[1]) if last is None else last
+    filled = np.concatenate([last[None, :], x])
+    seen = np.concatenate([np.ones((1, x.shape[1]), dtype=bool), finite])
+    source = np.maximum.accumulate(np.where(seen, np.arange(len(filled))[:, None], 0), axis=0)
+    return np.take_along_axis(filled, source, axis=0)[1:]
 
 
 class FilterState:
@@ -158,17 +263,9 @@ class FilterState:
         return x, out
 
     def _cleaned(self, x):
-        """``x (n, C)`` with each non-finite value replaced by its channel's previous finite
-        one (``self.last`` before the first row; 0 before any)."""
-        if self.last is None:
-            self.last = np.zeros(x.shape[1])
-        finite = np.isfinite(x)
-        if not finite.all():
-            filled = np.concatenate([self.last[None, :], x])
-            seen = np.concatenate([np.ones((1, x.shape[1]), dtype=bool), finite])
-            source = np.maximum.accumulate(np.where(seen, np.arange(len(filled))[:, None], 0),
-                                           axis=0)
-            x = np.take_along_axis(filled, source, axis=0)[1:]
+        """``x (n, C)`` cleaned (:func:`cleaned_readings`, ``self.last`` before the first
+        row); remembers its last row."""
+        x = cleaned_readings(x, self.last)
         if len(x):
             self.last = x[-1].copy()
         return x

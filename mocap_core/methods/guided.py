@@ -43,7 +43,7 @@ from .arrays import STANDARDIZATION, Array, ArrayError, prefixed
 from .estimator import Estimator
 from .numeric import columns_of, frames_of, standardization
 from .params import nested_params, param
-from .features import FeatureExtractor, take_ranges
+from .features import FeatureExtractor, LookaheadExtractor, take_ranges
 from .learned import PoseNetwork, fit_stage, stacked, stage_arrays
 from .matching import SMOOTHING, SMOOTHING_PASSES, STRIDE, WINDOW
 from .parts import PartsModel, PartsSynthesizer
@@ -60,6 +60,10 @@ AUGMENT_ANGLE_DEG = 5.0
 AUGMENT_SEED = 50_000
 #: The array name prefix of the part-based matcher's arrays.
 PARTS_PREFIX = "parts."
+#: The array name prefix of the look-ahead network's arrays.
+AHEAD_PREFIX = "ahead_"
+#: Added to ``seed`` for the look-ahead network's members (apart from the causal ones').
+AHEAD_SEED = 100
 
 
 #: The check of the nested :class:`~.parts.PartsModel` parameters.
@@ -78,9 +82,14 @@ class GuidedModel(Estimator):
     the network's pose is. ``prior_weight`` (per rad), ``network_weight`` (0..1),
     ``smoothing`` (half-life, s) and ``smoothing_passes``: see the module docstring;
     ``parts_params``: :class:`~.parts.PartsModel` parameters of the matcher.
+    The offline solve's look-ahead network (:mod:`.offline`): ``ahead_members`` networks of the
+    same shape, each trained ``ahead_epochs`` passes, on windows centred on the frame reaching
+    ``ahead_reach`` seconds each way, entries ``ahead_stride`` apart (zero-phase features,
+    :class:`~.features.LookaheadExtractor`), to the pose of the frame itself.
     Learned: ``c_mean_``, ``c_scale_`` (C,) g; ``root_joint_ (1,) int64`` the skeleton root's
     joint index (-1: not a model joint); the network arrays ``pos_*`` and ``rot_*``
-    (:func:`~.learned.stage_arrays`); ``parts_``, the fitted :class:`~.parts.PartsModel`.
+    (:func:`~.learned.stage_arrays`), the look-ahead network's ``ahead_pos_*`` and
+    ``ahead_rot_*``; ``parts_``, the fitted :class:`~.parts.PartsModel`.
     """
 
     members: int = param(3, int, 1, 16, help="networks averaged")
@@ -106,15 +115,30 @@ class GuidedModel(Estimator):
     parts_params: dict = param(None, dict, optional=True, check=_check_parts_params,
                                help="parameters of the part-based matcher")
     seed: int = param(0, int, 0, 2**31 - 1, help="random state of the networks and copies")
+    ahead_members: int = param(3, int, 1, 16, help="look-ahead networks averaged (offline)")
+    ahead_epochs: int = param(3, int, 1, 1000,
+                              help="training passes of each look-ahead network")
+    ahead_reach: float = param(16 / 60, float, 0.0, 2.0, unit="s",
+                               help="how far the look-ahead window reaches each way")
+    ahead_stride: float = param(4 / 60, declaration=STRIDE)
 
     arrays = {**STANDARDIZATION, "root_joint": Array("int64", (1,)),
-              **stage_arrays("pos", "D", "Q"), **stage_arrays("rot", "E", "P")}
+              **stage_arrays("pos", "D", "Q"), **stage_arrays("rot", "E", "P"),
+              **stage_arrays(AHEAD_PREFIX + "pos", "A", "Q", members="N"),
+              **stage_arrays(AHEAD_PREFIX + "rot", "B", "P", members="N")}
 
     def extractor(self):
         """The network's :class:`~.features.FeatureExtractor` of this fitted model."""
         return FeatureExtractor(fps=self.fps_, window=self.window, stride=self.stride,
                                 channel_mean=self.c_mean_, channel_scale=self.c_scale_,
                                 **FEATURES)
+
+    def lookahead_extractor(self):
+        """The look-ahead network's :class:`~.features.LookaheadExtractor` of this fitted
+        model."""
+        return LookaheadExtractor(fps=self.fps_, reach=self.ahead_reach, stride=self.ahead_stride,
+                                  channel_mean=self.c_mean_, channel_scale=self.c_scale_,
+                                  **FEATURES)
 
     # -------------------------------------------------------------------------- fitting
     def _fit(self, data):
@@ -132,17 +156,20 @@ class GuidedModel(Estimator):
         root = np.flatnonzero(np.asarray(database.skeleton.parents)[skeleton_joints] < 0)
         self.root_joint_ = np.array([root[0] if len(root) else -1], dtype=np.int64)
         readings = [data.c] + self._simulated_copies(database, data)
-        x = np.concatenate([self.extractor().transform(c, data.take).astype(np.float32)
-                            for c in readings])
-        target = self._targets(data, order)
-        positions = _positions(database.skeleton, skeleton_joints[order], target)
-        self._fit_network(x, np.tile(positions, (len(readings), 1)),
-                          np.tile(target.reshape(len(target), -1), (len(readings), 1)), order)
+        joints = skeleton_joints[order]
+        causal = self._fit_network(self.extractor(), readings, data, database, joints, order,
+                                   frames_of(self.lead, self.fps_), range(self.members),
+                                   self.epochs)
+        ahead = self._fit_network(self.lookahead_extractor(), readings, data, database, joints,
+                                  order, 0, range(AHEAD_SEED, AHEAD_SEED + self.ahead_members),
+                                  self.ahead_epochs)
+        ahead = {AHEAD_PREFIX + name: value for name, value in ahead.items()}
+        for name, value in {**causal, **ahead}.items():
+            setattr(self, name + "_", value)
 
-    def _targets(self, data, order):
-        """``(n, K, 4)`` the poses ``lead`` on (within each take), joints in ``order``, root
-        heading-free, every joint in the hemisphere of its mean."""
-        lead = frames_of(self.lead, self.fps_)
+    def _targets(self, data, order, lead):
+        """``(n, K, 4)`` the poses ``lead`` frames on (within each take), joints in ``order``,
+        root heading-free, every joint in the hemisphere of its mean."""
         rows = np.arange(len(data.q))
         for start, stop in take_ranges(len(rows), data.take):
             rows[start:stop] = np.minimum(rows[start:stop] + lead, stop - 1)
@@ -182,15 +209,23 @@ class GuidedModel(Estimator):
             copies.append(copy)
         return copies
 
-    def _fit_network(self, x, positions, target, order):
-        """The ``pos_*`` and ``rot_*`` arrays: ``members`` two-stage networks on windows ``x
-        (N, D)``, positions ``(N, Q)`` m and poses ``target (N, P)`` (joints in ``order``); the
-        rotation outputs stored in the model's joint order."""
-        options = {"hidden": self.hidden, "alpha": self.alpha, "epochs": self.epochs,
+    def _fit_network(self, extractor, readings, data, database, joints, order, lead, members,
+                     epochs):
+        """The ``pos_*`` and ``rot_*`` arrays of a two-stage ensemble (a dict, names without
+        ``_``): the windows of ``extractor`` over each of ``readings`` (the database's and its
+        simulated copies, ``(n, C)`` g) to the poses ``lead`` frames on (:meth:`_targets`) of
+        the skeleton's ``joints`` (in ``order``, the network's joint order), one member per
+        seed offset of ``members``, each trained ``epochs`` passes."""
+        x = np.concatenate([extractor.transform(c, data.take).astype(np.float32)
+                            for c in readings])
+        target = self._targets(data, order, lead)
+        positions = np.tile(_positions(database.skeleton, joints, target), (len(readings), 1))
+        target = np.tile(target.reshape(len(target), -1), (len(readings), 1))
+        options = {"hidden": self.hidden, "alpha": self.alpha, "epochs": epochs,
                    "batch": self.batch, "learning_rate": self.learning_rate}
         stage1, stage2 = [], []
-        for m in range(self.members):
-            seed = self.seed + m
+        for offset in members:
+            seed = self.seed + offset
             stage1.append(fit_stage(x, positions, seed=seed + 1, pooled_scale=True, **options))
             noise = np.random.default_rng(seed).normal(0.0, self.position_noise,
                                                        positions.shape)
@@ -202,27 +237,39 @@ class GuidedModel(Estimator):
             net["w3"] = np.ascontiguousarray(net["w3"][:, back])
             for name in ("b3", "out_mean", "out_scale"):
                 net[name] = net[name][back]
-        for name, value in {**stacked("pos", stage1), **stacked("rot", stage2)}.items():
-            setattr(self, name + "_", value)
+        return {**stacked("pos", stage1), **stacked("rot", stage2)}
 
     def _restore(self):
-        """The network of the arrays, checked against each other and the context."""
-        width = self.extractor().n_features(self.n_channels_)
-        inputs, positions = self.pos_in_mean_.shape[1], self.pos_out_mean_.shape[1]
-        if inputs != width:
-            raise ArrayError("pos_in_mean", f"{inputs} inputs, the feature window has {width}")
-        if positions != 3 * len(self.joint_names_):
-            raise ArrayError("pos_out_mean", f"{positions} outputs for "
-                                             f"{len(self.joint_names_)} joints")
-        if self.rot_in_mean_.shape[1] != inputs + positions:
-            raise ArrayError("rot_in_mean", f"{self.rot_in_mean_.shape[1]} inputs, expected "
-                                            f"{inputs + positions}")
-        if len(self.rot_in_mean_) != len(self.pos_in_mean_):
-            raise ArrayError("rot_in_mean", "not one network per member of stage 1")
+        """The networks of the arrays, checked against each other and the context."""
         if not -1 <= int(self.root_joint_[0]) < len(self.joint_names_):
             raise ArrayError("root_joint", f"{int(self.root_joint_[0])} is no joint index")
-        self.network_ = PoseNetwork({name: getattr(self, name + "_") for name in self.arrays
-                                     if name[:4] in ("pos_", "rot_")})
+        self.network_ = self._network("", self.extractor())
+        self.ahead_network_ = self._network(AHEAD_PREFIX, self.lookahead_extractor())
+
+    def _network(self, prefix, extractor):
+        """The :class:`~.learned.PoseNetwork` of the arrays named ``<prefix>pos_*`` and
+        ``<prefix>rot_*``, checked against the windows of ``extractor`` and the joints."""
+        def array(name):
+            return getattr(self, prefix + name + "_")
+
+        width = extractor.n_features(self.n_channels_)
+        inputs, positions = array("pos_in_mean").shape[1], array("pos_out_mean").shape[1]
+        if inputs != width:
+            raise ArrayError(prefix + "pos_in_mean", f"{inputs} inputs, the feature window "
+                                                     f"has {width}")
+        if positions != 3 * len(self.joint_names_):
+            raise ArrayError(prefix + "pos_out_mean", f"{positions} outputs for "
+                                                      f"{len(self.joint_names_)} joints")
+        if array("rot_in_mean").shape[1] != inputs + positions:
+            raise ArrayError(prefix + "rot_in_mean", f"{array('rot_in_mean').shape[1]} inputs, "
+                                                     f"expected {inputs + positions}")
+        if len(array("rot_in_mean")) != len(array("pos_in_mean")):
+            raise ArrayError(prefix + "rot_in_mean", "not one network per member of stage 1")
+        names = [name for name in self.arrays
+                 if name.startswith(prefix + "pos_") or name.startswith(prefix + "rot_")]
+        by_name = columns_of(np.argsort(np.array(self.joint_names_), kind="stable"))
+        return PoseNetwork({name: getattr(self, name + "_") for name in names}, prefix,
+                           output_order=by_name)
 
     # -------------------------------------------------------------------------- prediction
     def _predict(self, c, takes):
@@ -238,8 +285,16 @@ class GuidedModel(Estimator):
         model's."""
         return GuidedSynthesizer(self, smoothing=smoothing)
 
+    def offline_solver(self):
+        """The :class:`~.offline.GuidedTakeSolver` of this fitted model (the offline solve of
+        a recorded take)."""
+        from .offline import GuidedTakeSolver
+
+        return GuidedTakeSolver(self)
+
     def describe(self):
-        return f"{len(self.rot_in_mean_)} networks of 2 x {self.rot_w1_.shape[2]} units"
+        return (f"{len(self.rot_in_mean_)} networks of 2 x {self.rot_w1_.shape[2]} units, "
+                f"{len(self.ahead_rot_in_mean_)} look-ahead networks")
 
     # -------------------------------------------------------------------------- model file
     def to_arrays(self):

@@ -32,19 +32,20 @@ HIDDEN_LAYERS = 2
 MIN_SCALE = 1e-6
 
 
-def stage_arrays(stage, inputs, outputs):
+def stage_arrays(stage, inputs, outputs, members="M"):
     """The :class:`~.arrays.Array` declarations of one stage's ensemble: ``<stage>_in_mean``,
     ``<stage>_in_scale`` ``(M, inputs)``, the layers ``<stage>_w1 (M, inputs, H)``, ``_b1 (M,
     H)``, ``_w2 (M, H, H)``, ``_b2``, ``_w3 (M, H, outputs)``, ``_b3``, and ``<stage>_out_mean``,
-    ``<stage>_out_scale`` ``(M, outputs)``; ``inputs`` and ``outputs`` are shape symbols."""
-    arrays = {f"{stage}_in_mean": Array("float32", ("M", inputs)),
-              f"{stage}_in_scale": Array("float32", ("M", inputs), positive=True)}
+    ``<stage>_out_scale`` ``(M, outputs)``; ``inputs``, ``outputs`` and ``members`` (``M``) are
+    shape symbols."""
+    arrays = {f"{stage}_in_mean": Array("float32", (members, inputs)),
+              f"{stage}_in_scale": Array("float32", (members, inputs), positive=True)}
     sizes = [inputs] + ["H"] * HIDDEN_LAYERS + [outputs]
     for layer, (rows, columns) in enumerate(zip(sizes[:-1], sizes[1:]), start=1):
-        arrays[f"{stage}_w{layer}"] = Array("float32", ("M", rows, columns))
-        arrays[f"{stage}_b{layer}"] = Array("float32", ("M", columns))
-    arrays[f"{stage}_out_mean"] = Array("float32", ("M", outputs))
-    arrays[f"{stage}_out_scale"] = Array("float32", ("M", outputs), positive=True)
+        arrays[f"{stage}_w{layer}"] = Array("float32", (members, rows, columns))
+        arrays[f"{stage}_b{layer}"] = Array("float32", (members, columns))
+    arrays[f"{stage}_out_mean"] = Array("float32", (members, outputs))
+    arrays[f"{stage}_out_scale"] = Array("float32", (members, outputs), positive=True)
     return arrays
 
 
@@ -127,14 +128,35 @@ class StageEnsemble:
 
 
 class PoseNetwork:
-    """The two-stage ensemble of a model's arrays (``pos_*`` and ``rot_*``, see
-    :func:`stage_arrays`): :meth:`poses` of feature windows. Numpy only."""
+    """The two-stage ensemble of a model's arrays (``<prefix>pos_*`` and ``<prefix>rot_*``, see
+    :func:`stage_arrays`): :meth:`poses` of feature windows (row by row, a live step's numbers),
+    :meth:`take_poses` of a whole take's (BLAS; ``output_order``: the order of the output
+    columns in its last product, e.g. the joints by name, so that the model's joint order does
+    not change a number; None: as stored). Numpy only."""
 
-    def __init__(self, arrays):
-        self.positions = StageEnsemble({key[4:]: value for key, value in arrays.items()
-                                        if key.startswith("pos_")})
-        self.rotations = StageEnsemble({key[4:]: value for key, value in arrays.items()
-                                        if key.startswith("rot_")})
+    def __init__(self, arrays, prefix="", output_order=None):
+        def stage(name):
+            start = prefix + name
+            return {key[len(start):]: value for key, value in arrays.items()
+                    if key.startswith(start)}
+
+        self.positions = StageEnsemble(stage("pos_"))
+        self.rotations = StageEnsemble(stage("rot_"))
+        self.output_order = output_order
+        self._take = None
+
+    def take_poses(self, windows):
+        """Poses ``(n, P) float64`` (each joint normalized) of a whole take's feature windows
+        ``windows (n, D)``, as :meth:`poses` within float32 rounding, by BLAS matrix products
+        over :data:`TAKE_BLOCK` frames at a time (not bit for bit :meth:`poses`: BLAS picks
+        its kernels by size); deterministic for the same windows."""
+        if self._take is None:
+            self._take = TakeNetwork(self.positions, self.rotations, self.output_order)
+        windows = np.asarray(windows, dtype=np.float32)
+        out = np.empty((len(windows), self.rotations.out_mean.shape[2]))
+        for start in range(0, len(windows), TAKE_BLOCK):
+            out[start:start + TAKE_BLOCK] = self._take.poses(windows[start:start + TAKE_BLOCK])
+        return out
 
     def poses(self, windows):
         """Poses ``(n, P) float64`` (each joint's quaternion normalized) of feature windows
@@ -160,3 +182,83 @@ class PoseNetwork:
         joints = (total / np.float32(len(y))).astype(np.float64).reshape(len(x), -1, 4)
         norms = np.sqrt(quat.dots(joints, joints))
         return (joints / np.maximum(norms, MIN_SCALE)[..., None]).reshape(len(x), -1)
+
+
+#: Frames per block of :meth:`PoseNetwork.take_poses`.
+TAKE_BLOCK = 2048
+
+
+class TakeNetwork:
+    """:class:`PoseNetwork`'s ensemble laid out for BLAS over many frames: each member's input
+    standardization folded into its first layers, and the first layers of every member and
+    both stages (for stage 2, its window's part) stacked into one matrix, so a block of windows
+    starts with one large product (float32). The last products give their outputs in
+    ``output_order`` (columns of the stored outputs; None: as stored), put back in place after
+    (BLAS may round a column by where it stands in the matrix)."""
+
+    def __init__(self, positions, rotations, output_order=None):
+        width = positions.in_mean.shape[2]
+        first = [_folded(positions, m) for m in range(len(positions))]
+        second = [_folded(rotations, m) for m in range(len(rotations))]
+        self.members = len(first)
+        self.hidden = first[0][0].shape[1]
+        self.window_weights = np.ascontiguousarray(np.concatenate(
+            [w for w, _ in first] + [w[:width] for w, _ in second], axis=1))
+        self.window_bias = np.concatenate([b for _, b in first] + [b for _, b in second])
+        self.position_weights = [np.ascontiguousarray(w[width:]) for w, _ in second]
+        self.position_layers = [_later_layers(positions, m) for m in range(self.members)]
+        width_out = rotations.out_mean.shape[2]
+        self.order = np.arange(width_out) if output_order is None else np.asarray(output_order)
+        self.rotation_layers = [_later_layers(rotations, m, self.order)
+                                for m in range(self.members)]
+        self.position_out = (positions.out_scale[:, 0], positions.out_mean[:, 0])
+        self.rotation_out = (rotations.out_scale[:, 0, self.order],
+                             rotations.out_mean[:, 0, self.order])
+
+    def poses(self, x):
+        """Poses ``(n, P) float64`` of windows ``x (n, D) float32``: per member the positions,
+        then the rotations; the members' outputs averaged, each joint normalized."""
+        first = x @ self.window_weights + self.window_bias
+        size, total = self.hidden, None
+        for m in range(self.members):
+            hidden = np.maximum(first[:, m * size:(m + 1) * size], 0.0)
+            positions = _run_layers(hidden, self.position_layers[m]) * \
+                self.position_out[0][m] + self.position_out[1][m]
+            second = first[:, (self.members + m) * size:(self.members + m + 1) * size] + \
+                positions @ self.position_weights[m]
+            y = _run_layers(np.maximum(second, 0.0), self.rotation_layers[m]) * \
+                self.rotation_out[0][m] + self.rotation_out[1][m]
+            total = y if total is None else total + y
+        placed = np.empty_like(total)
+        placed[:, self.order] = total
+        joints = (placed / np.float32(self.members)).astype(np.float64).reshape(len(x), -1, 4)
+        norms = np.sqrt(quat.dots(joints, joints))
+        return (joints / np.maximum(norms, MIN_SCALE)[..., None]).reshape(len(x), -1)
+
+
+def _folded(stage, m):
+    """Member ``m``'s first layer of a :class:`StageEnsemble` with its input standardization
+    folded in -> ``(weights (in, H), bias (H,))`` float32: ``x @ weights + bias`` is the first
+    layer of ``(x - mean) / scale``."""
+    weights = stage.layers[0][0][m].T / stage.in_scale[m, 0][:, None]
+    bias = stage.layers[0][1][m, 0] - stage.in_mean[m, 0] @ weights
+    return weights.astype(np.float32), bias.astype(np.float32)
+
+
+def _later_layers(stage, m, output_order=None):
+    """Member ``m``'s layers after the first -> ``[(weights (in, out), bias (out,))]``, the
+    last one's outputs in ``output_order`` (None: as stored)."""
+    layers = [(np.ascontiguousarray(w[m].T), b[m, 0]) for w, b in stage.layers[1:]]
+    if output_order is not None:
+        weights, bias = layers[-1]
+        layers[-1] = (np.ascontiguousarray(weights[:, output_order]), bias[output_order])
+    return layers
+
+
+def _run_layers(h, layers):
+    """``h (n, in)`` through ``layers`` (ReLU between them, none after the last)."""
+    for k, (weights, bias) in enumerate(layers):
+        h = h @ weights + bias
+        if k < len(layers) - 1:
+            np.maximum(h, 0.0, out=h)
+    return h

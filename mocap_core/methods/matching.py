@@ -261,6 +261,13 @@ class MotionMatchingModel(Estimator):
             out[start:stop] = self.synthesizer(smoothing=0.0).run(c[start:stop])
         return out
 
+    def offline_solver(self):
+        """The :class:`~.offline.MatcherTakeSolver` of this fitted model (the offline solve of
+        a recorded take)."""
+        from .offline import MatcherTakeSolver
+
+        return MatcherTakeSolver.of(self)
+
     def synthesizer(self, smoothing=None):
         """A :class:`MatchingSynthesizer`; ``smoothing`` (half-life, s) ``None`` takes the
         model's default."""

@@ -210,6 +210,13 @@ class PartsModel(Estimator):
             out[:, columns_of(joints)] = model.predict(frames, takes)
         return out
 
+    def offline_solver(self):
+        """The :class:`~.offline.MatcherTakeSolver` of this fitted model (the offline solve of
+        a recorded take)."""
+        from .offline import MatcherTakeSolver
+
+        return MatcherTakeSolver.of(self)
+
     def synthesizer(self, smoothing=None):
         """A :class:`PartsSynthesizer`; ``smoothing`` (half-life, s) ``None`` takes each part's
         default."""
