@@ -38,8 +38,9 @@ from .skeleton import Skeleton
 
 FORMAT = "mocap-model"
 #: 2: models know their context, time parameters in seconds, arrays checked by schema; 3: the
-#: matchers' inverted-list index, poses in float16, take lengths stored once per model.
-VERSION = 3
+#: matchers' inverted-list index, poses in float16, take lengths stored once per model; 4:
+#: guided's look-ahead network (the offline solve).
+VERSION = 4
 
 #: What a model file is called in error messages.
 NOUN = "model file"
