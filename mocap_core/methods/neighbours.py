@@ -29,8 +29,10 @@ BLOCK_SCORES = 2 ** 22
 #: Nearest lists whose k-th smallest score bounds a batch query's answer before the others are
 #: read (:meth:`ListIndex.query_many`).
 BOUNDING_LISTS = 3
-#: Queries per block of :meth:`ListIndex.query_many`.
+#: Queries per block of :meth:`ListIndex.query_many` and of :meth:`ListIndex.scored_many`
+#: (each block reads every list once: the fewer blocks, the fewer numpy calls).
 QUERY_BLOCK = 2048
+SCORED_BLOCK = 8192
 #: Distance (standardized units) at or below which a neighbour counts as an exact match.
 EXACT_MATCH_DISTANCE = 1e-6
 #: k-means iterations and subsample (rows per list) of :func:`coarse_lists`.
@@ -76,6 +78,11 @@ class NeighbourIndex:
         columns = within_margin_of(self._scores.of_one(x, 0, len(self.points)),
                                    self._scores.error_of(x), k)
         return exact_nearest_of(x, self.points, columns, k)
+
+    def scored_many(self, queries, k, probe=None):
+        """``(b, k) int64``: the k nearest rows of each of ``queries (b, d)`` (brute force has
+        no lists to probe: :meth:`query_many`'s rows, nearest first)."""
+        return self.query_many(queries, k)[0]
 
     def query_many(self, queries, k):
         """``(indices (b, k) int64, distances (b, k) float64)`` for ``queries (b, d)``; row i
@@ -195,13 +202,41 @@ class ListIndex:
         (b, d + 1)`` (:meth:`ScoreRows.augmented`)."""
         return self._scores.of(queries, self.starts[i], self.starts[i + 1])
 
-    def nearest_lists(self, queries):
-        """The ``probe`` lists ``(b, probe) int64`` whose centroids are nearest each of
-        ``queries (b, d)`` (exact float64 ranking, ties by list index)."""
+    def nearest_lists(self, queries, probe=None):
+        """The ``probe`` lists ``(b, probe) int64`` (None: the index's ``probe``) whose
+        centroids are nearest each of ``queries (b, d)`` (exact float64 ranking, ties by list
+        index)."""
+        probe = self.probe if probe is None else min(int(probe), len(self.centroids))
         scores = self._centroid_scores.of(self._centroid_scores.augmented(queries), 0,
                                           len(self.centroids))
-        columns, valid = within_margin(scores, self._centroid_scores.errors(queries), self.probe)
-        return exact_nearest(queries, self.centroids, columns, valid, self.probe)[0]
+        columns, valid = within_margin(scores, self._centroid_scores.errors(queries), probe)
+        return exact_nearest(queries, self.centroids, columns, valid, probe)[0]
+
+    def scored_many(self, queries, k, probe=None):
+        """``(b, k) int64``: for each of ``queries (b, d)`` the k rows of smallest float32
+        score among its ``probe`` nearest lists (None: the index's ``probe``), in no particular
+        order. The whole-take solve's search: one product per list and block of queries, no
+        exact re-ranking, so faster than :meth:`query_many` but not its answer (rows whose
+        distances differ by less than the float32 rounding may swap); the same queries give
+        the same rows."""
+        queries = np.asarray(queries, dtype=np.float64).reshape(-1, self.centroids.shape[1])
+        k = self._checked_k(k)
+        out = np.empty((len(queries), k), dtype=np.int64)
+        for start in range(0, len(queries), SCORED_BLOCK):
+            block = queries[start:start + SCORED_BLOCK]
+            lists = self.nearest_lists(block, probe)
+            augmented = self._scores.augmented(block)
+            scores = np.empty(lists.shape + (k,), dtype=self._scores.dtype)
+            rows = np.empty(lists.shape + (k,), dtype=np.int64)
+            for i, who, slots in _askers(lists):
+                list_scores = self._list_scores(augmented[who], i)
+                best = np.argpartition(list_scores, k - 1, axis=1)[:, :k]
+                scores[who, slots] = np.take_along_axis(list_scores, best, axis=1)
+                rows[who, slots] = self.order[self.starts[i] + best]
+            flat_scores, flat_rows = scores.reshape(len(block), -1), rows.reshape(len(block), -1)
+            best = np.argpartition(flat_scores, k - 1, axis=1)[:, :k]
+            out[start:start + len(block)] = np.take_along_axis(flat_rows, best, axis=1)
+        return out
 
     def _checked_k(self, k):
         if int(k) > self.min_rows:

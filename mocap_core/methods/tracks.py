@@ -60,9 +60,9 @@ class TrackSearch:
     module docstring). ``reach`` in seconds; ``probe``: inverted lists read per search (None:
     the model's ``index_probe``); ``prior_weight`` per rad."""
 
-    n_fresh: int = 20
-    search_every: int = 2
-    probe: int = None
+    n_fresh: int = 10
+    search_every: int = 3
+    probe: int = 6
     reach: float = 0.2
     switch_cost: float = 20.0
     prior_weight: float = 15.0
@@ -81,11 +81,15 @@ class TrackSearch:
         rows = np.zeros((n, self.n_blend), dtype=np.int64)
         weights = np.zeros((n, self.n_blend))
         margin = max(1, int(round(MARGIN_S * model.fps_)))
-        for start in range(0, n, BLOCK_FRAMES):
+        searched = np.unique(np.r_[np.arange(0, n, self.search_every), n - 1])
+        hits = fresh_rows(model, z[searched], self.n_fresh, self.probe)  # all at once: fewer
+        for start in range(0, n, BLOCK_FRAMES):                          # passes over the lists
             stop = min(n, start + BLOCK_FRAMES)
             first, last = max(0, start - margin), min(n, stop + margin)
             block_prior = None if prior is None else prior(first, last)
-            pose, matched = self._solve_block(model, z[first:last], block_prior, prior_columns)
+            inside = (searched >= first) & (searched < last)
+            pose, matched = self._solve_block(model, z[first:last], searched[inside] - first,
+                                              hits[inside], block_prior, prior_columns)
             inner = slice(start - first, stop - first)
             poses[start:stop] = pose[inner]
             rows[start:stop] = matched.rows[inner]
@@ -94,11 +98,10 @@ class TrackSearch:
                 progress(stop / n)
         return poses, MatchedFrames(rows, weights)
 
-    def _solve_block(self, model, z, prior, prior_columns):
-        """:meth:`solve` of one block (its margins included)."""
+    def _solve_block(self, model, z, searched, hits, prior, prior_columns):
+        """:meth:`solve` of one block (its margins included) whose frames ``searched`` found
+        the rows ``hits``."""
         n = len(z)
-        searched = np.unique(np.r_[np.arange(0, n, self.search_every), n - 1])
-        hits = fresh_rows(model, z[searched], self.n_fresh, self.probe)
         reach = int(round(self.reach * model.fps_))
         candidates = candidate_tracks(model, n, searched, hits, reach)
         empty = np.flatnonzero(np.diff(candidates.bounds) == 0)
@@ -113,17 +116,12 @@ class TrackSearch:
 
 
 def fresh_rows(model, queries, k, probe=None):
-    """The ``k`` nearest database rows ``(b, k) int64`` of each of ``queries (b, d)`` by the
-    model's neighbour index (``probe`` lists read, None: the index's own)."""
+    """``k`` near database rows ``(b, k) int64`` of each of ``queries (b, d)`` by the model's
+    neighbour index (:meth:`~.neighbours.ListIndex.scored_many`: ``probe`` lists read, None:
+    the index's own)."""
     index = model.neighbour_index()
-    if probe is None or not hasattr(index, "probe"):
-        return index.query_many(queries, k)[0]
-    kept = index.probe
-    index.probe = min(int(probe), kept) if kept else int(probe)
-    try:
-        return index.query_many(queries, k)[0]
-    finally:
-        index.probe = kept
+    return index.scored_many(queries, min(int(k), index.min_rows if hasattr(index, "min_rows")
+                                          else len(index)), probe)
 
 
 class Candidates(NamedTuple):
