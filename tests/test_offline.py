@@ -281,3 +281,88 @@ def test_mix_poses_weighs_each_joint_and_ignores_the_sign():
     np.testing.assert_allclose(out[0], rotation_vectors_to_quaternions(
         np.array([0.0, 0.3, 0.0])), atol=1e-12)
     np.testing.assert_allclose(np.abs(out[1] @ a[1]), 1.0, atol=1e-12)
+
+
+# ------------------------------------------------------------------- the command line
+
+@pytest.fixture(scope="module")
+def cli_files(packages, walk, tmp_path_factory):
+    """A guided and a knn model file and a sensor CSV of the held-out walk's first 240 frames."""
+    from mocap_core import save_model, write_sensor_csv
+
+    folder = tmp_path_factory.mktemp("offline_cli")
+    files = {"guided": folder / "guided.npz", "knn": folder / "knn.npz",
+             "csv": folder / "walk.csv"}
+    save_model(files["guided"], packages["guided"])
+    frames = walk[0][:240]
+    write_sensor_csv(files["csv"], np.arange(len(frames)) / 60.0, frames,
+                     packages["guided"].layout.names)
+    return files
+
+
+def synthesized(files, capsys, *options):
+    from mocap_core import cli, read_bvh
+
+    out = files["csv"].parent / f"out{'-'.join(options)}.bvh"
+    assert cli.main(["synthesize", str(files["guided"]), str(files["csv"]), "-o", str(out),
+                     "--force", *options]) == 0
+    return read_bvh(out), capsys.readouterr().out
+
+
+def test_synthesize_solves_offline_by_default_and_as_live_with_causal(cli_files, packages,
+                                                                      capsys):
+    from mocap_core import load_model, read_sensor_csv
+
+    offline, said = synthesized(cli_files, capsys)
+    assert "(offline solve)" in said
+    causal, said = synthesized(cli_files, capsys, "--causal")
+    assert "(causal solve)" in said
+    package = load_model(cli_files["guided"])
+    frames = read_sensor_csv(cli_files["csv"], layout=package.layout).frames
+    for motion, causal_flag in ((offline, False), (causal, True)):
+        poses = solve_take(package, frames, causal=causal_flag).poses
+        columns = [motion.skeleton.names.index(name) for name in package.joint_names]
+        written = motion.rotations[:, columns].reshape(len(frames), -1, 4)
+        # the BVH stores Euler angles: the same rotations within its printed precision
+        angles = quat.angle_between(written, poses.reshape(len(frames), -1, 4))
+        assert np.degrees(angles).max() < 0.01
+
+
+def test_synthesize_refuses_a_causal_filter_option_on_the_offline_solve(cli_files, capsys):
+    from mocap_core import cli
+
+    out = cli_files["csv"].parent / "never.bvh"
+    status = cli.main(["synthesize", str(cli_files["guided"]), str(cli_files["csv"]), "-o",
+                       str(out), "--smoothing", "0.05"])
+    error = capsys.readouterr().err
+    assert status == 2 and "--smoothing" in error and "--causal" in error
+    assert error.count("\n") == 1 and not out.exists()
+    _, said = synthesized(cli_files, capsys, "--causal", "--smoothing", "0.05")
+    assert "(causal solve)" in said
+
+
+def test_evaluate_says_which_solve_and_bench_measures_the_offline_solve(cli_files, cmu_dir,
+                                                                        tmp_path, capsys):
+    import json
+
+    from mocap_core import cli
+
+    reports = {}
+    for options in ([], ["--causal"]):
+        path = tmp_path / f"report{len(options)}.json"
+        assert cli.main(["evaluate", str(cli_files["guided"]), "--test",
+                         str(cmu_dir / "07_02.bvh"), "--seeds", "1", "--json", str(path),
+                         *options]) == 0
+        reports[bool(options)] = json.loads(path.read_text())
+        said = capsys.readouterr().out
+        assert f"({'causal' if options else 'offline'} solve)" in said
+    assert reports[False]["solve"] == "offline" and reports[True]["solve"] == "causal"
+    assert reports[False]["joint_angle_deg_body"] != reports[True]["joint_angle_deg_body"]
+    figures_path = tmp_path / "bench.json"
+    assert cli.main(["bench", str(cli_files["guided"]), "--frames", "200", "--json",
+                     str(figures_path)]) == 0
+    said = capsys.readouterr().out
+    figures = json.loads(figures_path.read_text())
+    assert figures["offline_fps"] > 0.0 and figures["offline_solve"] == "offline"
+    assert figures["target_offline_fps"] == 5000.0
+    assert "offline solve" in said and "target >= 5,000" in said
