@@ -11,8 +11,10 @@ as a whole here, looking ahead:
 - ``guided``: its look-ahead network (:class:`~.features.LookaheadExtractor` windows centred on
   the frame, zero-phase features, ``ahead_members`` two-stage networks, the pose of the frame
   itself with the root heading-free) is the prior of the paths (``prior_weight`` per rad of
-  mean joint angle), and the output is, joint by joint, the blend ``(1 - AHEAD_WEIGHT)
-  matched + AHEAD_WEIGHT network``, smoothed the same way.
+  mean joint angle), and the output is, joint by joint, the blend ``(1 - w) matched + w
+  network`` with the network's weight ``w`` of the joint's body part (:func:`ahead_weights`:
+  the forearms the network's alone, the feet and toes mostly the matched frames', the rest
+  half and half), smoothed the same way.
 
 The solve is deterministic (the same take gives the same numbers) but not the live output:
 ``solve_take(..., causal=True)`` (:mod:`mocap_core.solve`) gives that. Speed: the features of
@@ -33,7 +35,13 @@ from .tracks import TrackSearch
 
 #: Standard deviation (s) of the zero-phase Gaussian smoothing of the output poses.
 SMOOTHING_S = 0.025
-#: Weight of ``guided``'s look-ahead network in its output (the matched pose's is the rest).
+#: Weight of ``guided``'s look-ahead network in its output (the matched pose's is the rest), by
+#: body part (:func:`~mocap_core.sensing.bones.bone_key`), :data:`AHEAD_WEIGHT` for the others.
+#: Chosen in cross-validation (folds 0 and 1 of the 5) and on the validation takes: against
+#: 0.5 everywhere, body angle 12.16 against 12.38 deg, 11.69 against 11.84, 10.99 against
+#: 11.09 (the forearm, sensed with its parent, is what the network sees best; the feet, which
+#: carry no sensor, what the leg sensors' matched frames give best).
+AHEAD_PART_WEIGHTS = {"forearm": 1.0, "foot": 0.2, "toebase": 0.2}
 AHEAD_WEIGHT = 0.5
 #: Frames of the look-ahead network computed at a time in the second thread.
 NETWORK_CHUNK = 1024
@@ -114,7 +122,8 @@ class GuidedTakeSolver:
             prior = ChunkedPoses(chunks, pending)
             matched_poses, matched = self.matcher.matched_poses(readings, prior, progress)
             ahead = prior.poses(0, readings.n)
-        poses = mix_poses(self._root_free(matched_poses), ahead, AHEAD_WEIGHT)
+        poses = mix_poses(self._root_free(matched_poses), ahead,
+                          ahead_weights(self.model.joint_names_))
         return smooth_poses(poses, self.model.fps_), matched
 
     def _network_poses(self, extractor, features, start, stop):
@@ -193,12 +202,23 @@ def _scaled(progress, k, count):
     return lambda fraction: progress((k + fraction) / count)
 
 
+def ahead_weights(joint_names):
+    """The look-ahead network's weight ``(K,)`` in each joint of ``joint_names``
+    (:data:`AHEAD_PART_WEIGHTS` by the joint's body part, found by name on any skeleton)."""
+    from ..sensing.bones import bone_key
+
+    return np.array([AHEAD_PART_WEIGHTS.get(bone_key(name).part, AHEAD_WEIGHT)
+                     for name in joint_names])
+
+
 def mix_poses(a, b, weight):
-    """Joint by joint ``normalize((1 - weight) a + weight b)`` of poses ``(n, 4K)``, ``b``
-    flipped into ``a``'s hemisphere -> ``(n, 4K) float64``."""
+    """Joint by joint ``normalize((1 - w) a + w b)`` of poses ``(n, 4K)`` (``weight``: ``w``, a
+    number or one per joint ``(K,)``), ``b`` flipped into ``a``'s hemisphere -> ``(n, 4K)
+    float64``."""
     ja, jb = a.reshape(len(a), -1, 4), b.reshape(len(b), -1, 4)
+    weight = np.asarray(weight, dtype=np.float64)
     signs = np.where(quat.dots(ja, jb) < 0.0, -weight, weight)
-    joints = (1.0 - weight) * ja + signs[..., None] * jb
+    joints = (1.0 - weight)[..., None] * ja + signs[..., None] * jb
     joints /= np.sqrt(quat.dots(joints, joints))[..., None]
     return joints.reshape(a.shape)
 
