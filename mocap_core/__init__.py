@@ -68,6 +68,7 @@ _EXPORTS = {
     "RootMotionSynthesizer": ".root_motion", "synthesize_take": ".root_motion",
     "solve_root_motion": ".root_motion", "RootTrack": ".root_motion",
     "MatchedFrames": ".root_motion", "leg_length": ".leg_ik",
+    "solve_take": ".solve", "TakeSolution": ".solve",
     "load_split": ".evaluation.takes", "split_take_paths": ".evaluation.takes",
     "load_test_takes": ".evaluation.takes", "TestTake": ".evaluation.takes",
     "SPLITS_PATH": ".evaluation.takes", "PERTURB_OFFSET_M": ".evaluation.takes",

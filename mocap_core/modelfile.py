@@ -43,7 +43,8 @@ from .skeleton import Skeleton
 FORMAT = "mocap-model"
 #: 2: models know their context, time parameters in seconds, arrays checked by schema; 3: the
 #: matchers' inverted-list index, poses in float16, take lengths stored once per model; 4: the
-#: matchers' root motion per database row (``root_motion``, ``foot_heights``).
+#: matchers' root motion per database row (``root_motion``, ``foot_heights``) and guided's
+#: look-ahead network (the offline solve).
 VERSION = 4
 
 #: What a model file is called in error messages.

@@ -40,13 +40,13 @@ back at the travel speed, as in a treadmill clip). Runtime numpy only.
 """
 
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 
 from . import quat
 from .foot_contacts import offline_contacts
 from .leg_ik import Legs, leg_length
+from .methods.tracks import MatchedFrames
 from .root_features import CONTACT_COLUMN, RootData, from_heading_frame, with_heading
 
 
@@ -72,26 +72,6 @@ class RootSettings:
     release_half_life: float = 0.08
     offline_window: float = 0.1
     offline_smoothing: float = 0.05
-
-
-class MatchedFrames(NamedTuple):
-    """One matcher part's blends over ``n`` frames: ``rows (n, m) int64`` the database rows
-    shown (``lead`` on) and ``weights (n, m) float64`` their normalized blend weights (each row
-    sums to 1; unused slots: row 0, weight 0)."""
-
-    rows: np.ndarray
-    weights: np.ndarray
-
-    @classmethod
-    def of_blends(cls, blends, width):
-        """The MatchedFrames of ``blends`` [(rows (m,), weights (m,))] per frame, ``width``
-        slots each (a matcher's ``n_blend``)."""
-        rows = np.zeros((len(blends), width), dtype=np.int64)
-        weights = np.zeros((len(blends), width))
-        for t, (frame_rows, frame_weights) in enumerate(blends):
-            rows[t, :len(frame_rows)] = frame_rows
-            weights[t, :len(frame_weights)] = frame_weights
-        return cls(rows, weights)
 
 
 @dataclass
@@ -502,9 +482,22 @@ def make_solver(package, skeleton, in_place=False, settings=None):
         return None
 
 
-def synthesize_take(package, frames, skeleton=None, in_place=False, causal=False, **options):
-    """A whole take's motion with its root -> :class:`RootTrack`: sensor ``frames (n, C)`` g
-    through the model's synthesizer (``options``: its keywords), then its root motion
-    (``causal``: the live answer, else the offline root solve)."""
-    live = RootMotionSynthesizer(package, skeleton, in_place, **options)
-    return live.run(frames, causal=causal)
+def synthesize_take(package, frames, skeleton=None, in_place=False, causal=False, progress=None,
+                    **options):
+    """A whole take's motion with its root -> :class:`RootTrack`, from sensor ``frames (n, C)``
+    g (the model's layout, mounts applied).
+
+    ``causal=False``: the take's poses and blends by the offline solve
+    (:func:`~mocap_core.solve.solve_take`, looking ahead; the causal synthesizer for a method
+    without one), then the offline root solve. ``causal=True``, or synthesizer ``options``
+    (its keywords, e.g. ``smoothing``): exactly what Live gives (:class:`RootMotionSynthesizer`
+    frame by frame). ``progress``: a callable given the fraction done (offline solve only).
+    """
+    from .solve import solve_take
+
+    if causal or options:
+        live = RootMotionSynthesizer(package, skeleton, in_place, **options)
+        return live.run(frames, causal=True)
+    solution = solve_take(package, frames, progress=progress)
+    return solve_root_motion(package, solution.poses, solution.matched or [], skeleton,
+                             in_place, causal=False)

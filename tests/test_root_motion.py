@@ -16,6 +16,7 @@ from mocap_core.root_features import (ROOT_COLUMNS, RootData, from_heading_frame
 from mocap_core.root_motion import (Inputs, MatchedFrames, RootMotionSynthesizer, RootSolver,
                                     solve_root_motion, synthesize_take)
 from mocap_core.skeleton import default_joint_set
+from mocap_core.solve import solve_take
 from mocap_core.training.fit import fit_package
 
 FPS = 60.0
@@ -187,8 +188,9 @@ def test_a_planted_foot_stays_within_a_centimetre(package, database, causal):
     for foot, first, stop in spans:
         # the joint the foot stands on (its foot or toe joint; it may roll from one onto the
         # other) does not move: frame to frame, one of them stays, and in all by under 1 cm
+        # live (1.5 cm offline, whose look-ahead contacts release over a centred window)
         steps = np.linalg.norm(np.diff(points[first:stop, foot], axis=0), axis=-1).min(axis=1)
-        assert steps.sum() < 0.01, (foot, first, stop, steps.sum())  # m
+        assert steps.sum() < (0.01 if causal else 0.015), (foot, first, stop, steps.sum())  # m
 
 
 def test_live_steps_equal_the_run_bit_for_bit_and_the_offline_solve_is_deterministic(
@@ -255,7 +257,7 @@ def test_methods_without_matches_stay_in_place(database):
     assert np.array_equal(track.poses, package.model.synthesizer().run(frames))
 
 
-def test_solve_root_motion_takes_the_offline_solves_matches(package, database):
+def test_solve_root_motion_takes_the_live_and_the_offline_solves_matches(package, database):
     frames = take_frames(database, "09_01")
     live = RootMotionSynthesizer(package)
     matcher = live.matchers()[0]
@@ -264,10 +266,14 @@ def test_solve_root_motion_takes_the_offline_solves_matches(package, database):
     matched = [MatchedFrames.of_blends(matcher.blend_log, package.model.n_blend)]
     assert matched[0].rows.shape == (len(frames), package.model.n_blend)
     assert np.allclose(matched[0].weights.sum(axis=1), 1.0)
-    for causal in (True, False):
-        track = solve_root_motion(package, poses, matched, causal=causal)
-        expected = synthesize_take(package, frames, causal=causal)
-        assert np.array_equal(track.root_positions, expected.root_positions)
+    track = solve_root_motion(package, poses, matched, causal=True)
+    expected = synthesize_take(package, frames, causal=True)
+    assert np.array_equal(track.root_positions, expected.root_positions)
+    solution = solve_take(package, frames)  # the offline solve's poses and matches
+    track = solve_root_motion(package, solution.poses, solution.matched, causal=False)
+    expected = synthesize_take(package, frames)
+    assert np.array_equal(track.root_positions, expected.root_positions)
+    assert np.array_equal(expected.synthesized, solution.poses)
 
 
 # ------------------------------------------------------------------------------ metrics

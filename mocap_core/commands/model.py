@@ -103,12 +103,13 @@ def _dest(flag):
 def _register_synthesize(subparsers):
     parser = subparsers.add_parser(
         "synthesize", help="synthesize a BVH from sensor frames with a model",
-        description="Run a model's online synthesizer over sensor frames, frame by frame as in "
-        "live use, and write the motion as BVH on the model's skeleton at the frame rate of the "
-        "input, with its root motion (from the origin, floor at y = 0; the matcher methods "
-        "guided, parts and match; the others stay in place). SENSORS is a sensor CSV (columns "
-        "reordered to the model's layout) or a database .npz (all its frames, or one take with "
-        "--take).",
+        description="Solve sensor frames with a model and write the motion as BVH on the "
+        "model's skeleton at the frame rate of the input, with its root motion (from the "
+        "origin, floor at y = 0; the matcher methods guided, parts and match; the others stay "
+        "in place). The take is solved offline as a whole (guided, parts, match: looking "
+        "ahead over the take; the other methods frame by frame), or exactly as Live with "
+        "--causal. SENSORS is a sensor CSV (columns reordered to the model's layout) or a "
+        "database .npz (all its frames as one take, or one take with --take).",
     )
     parser.add_argument("model", type=Path, metavar="MODEL.npz", help="model file")
     parser.add_argument("sensors", type=Path, metavar="SENSORS",
@@ -116,9 +117,13 @@ def _register_synthesize(subparsers):
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="OUT.bvh",
                         help="BVH file to write")
     parser.add_argument("--take", metavar="NAME", help="database input: synthesize this take only")
+    parser.add_argument("--causal", action="store_true",
+                        help="solve as Live does, frame by frame without looking ahead (default: "
+                             "the offline solve of the methods that have one)")
     parser.add_argument("--smoothing", type=non_negative_float, metavar="S",
                         help="half-life in s of the output's causal exponential smoothing "
-                             "(knn, mean, wknn: default 0, none; match, parts: the model's)")
+                             "(knn, mean, wknn: default 0, none; match, parts, guided: the "
+                             "model's); with --causal for guided, parts and match")
     parser.add_argument("--history-weight", type=unit_interval, metavar="W",
                         help="lle/pca: weight of the quadratic history prediction (default 0.3)")
     parser.add_argument("--mounts", type=Path, metavar="MOUNTS.json",
@@ -195,6 +200,7 @@ def run_synthesize(args):
     from ..bvh import write_bvh
     from ..mounts import apply_mounts
     from ..root_motion import synthesize_take
+    from ..solve import solve_kind
 
     check_outputs([args.output], [args.model, args.sensors, args.mounts], args.force)
     package, frames, fps, name = _synthesis_input(args)
@@ -208,14 +214,15 @@ def run_synthesize(args):
               f"{package.fps:g} fps", file=sys.stderr)
     mounts, mounts_file = _synthesis_mounts(args, package)
     frames = apply_mounts(frames, package.layout, mounts)
-    track = synthesize_take(package, frames, in_place=args.in_place,
-                            causal=getattr(args, "causal", False),
-                            **_synthesis_options(package.model, args))
+    options = _causal_options(package, args)
+    track = synthesize_take(package, frames, in_place=args.in_place, causal=args.causal,
+                            **options)
+    solve = solve_kind(package.model, args.causal or bool(options))
     motion = posed_motion(package, track.poses, fps, name, track.root_positions)
     write_bvh(args.output, motion)
     print(f"wrote {args.output}: {motion.n_frames} frames at {fps:g} fps, "
-          f"{len(package.joint_names)} joints synthesized by {package.method} from {args.sensors}"
-          + (f", mounts from {mounts_file}" if mounts_file else "")
+          f"{len(package.joint_names)} joints synthesized by {package.method} ({solve} solve) "
+          f"from {args.sensors}" + (f", mounts from {mounts_file}" if mounts_file else "")
           + f"; {root_summary(package, track)}")
 
 
@@ -231,6 +238,21 @@ def root_summary(package, track):
     held = float(track.contacts.any(axis=1).mean()) if len(track.contacts) else 0.0
     where = "in place" if not path else f"travels {path:.2f} m"
     return f"root {where}, a foot planted in {100 * held:.0f} % of the frames"
+
+
+def _causal_options(package, args):
+    """The causal synthesizer's options of ``synthesize`` (``--smoothing``,
+    ``--history-weight``); MocapError for one on a method's offline solve without
+    ``--causal``."""
+    from ..solve import CAUSAL, solve_kind
+
+    options = _synthesis_options(package.model, args)
+    if options and solve_kind(package.model, args.causal) != CAUSAL:
+        flags = ", ".join("--" + name.replace("_", "-") for name in options)
+        raise MocapError(f"synthesize: {flags} sets the causal synthesizer of {package.method}; "
+                         f"add --causal (the offline solve smooths with its own zero-phase "
+                         f"filter)")
+    return options
 
 
 def _synthesis_mounts(args, package):

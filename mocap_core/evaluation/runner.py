@@ -23,8 +23,8 @@ DEFAULT_SEEDS = (1001, 1002, 1003)
 SCALAR_METRICS = ("normalized_rms", "joint_angle_deg", "joint_angle_deg_body", "root_tilt_deg",
                   "jitter", "jitter_ground_truth", "sip_deg", "global_angle_deg",
                   "position_error_cm", "jitter_m_s3", "jitter_ground_truth_m_s3") + ROOT_METRICS
-REPORT_KEYS = SCALAR_METRICS + ("frames", "method", "per_take", "per_joint", "per_action",
-                                "seeds", "spread")
+REPORT_KEYS = SCALAR_METRICS + ("frames", "method", "solve", "per_take", "per_joint",
+                                "per_action", "seeds", "spread")
 
 
 @dataclass
@@ -177,13 +177,15 @@ def evaluate_packages(packages, takes, seeds=DEFAULT_SEEDS, labels=None, progres
     of ``sensing.catalogue``, e.g. ``simulation_named("other")``; None: the project's own).
     ``jobs`` (local processes, ``None``: every core) or ``scheduler`` (a Dask scheduler's
     address) spread the takes (:mod:`~mocap_core.parallel`); the figures are the same
-    whichever way. Every take is synthesized with its root motion
-    (:func:`~mocap_core.root_motion.synthesize_take`) on its own skeleton
-    (:func:`~.root_metrics.driven_skeleton`): ``in_place`` keeps the root over the origin,
-    ``causal`` solves it as live (else offline).
+    whichever way. Every take is solved as a whole with its root motion
+    (:func:`~mocap_core.root_motion.synthesize_take`: offline, looking ahead, for the methods
+    that have that solve; ``causal``: exactly as Live) on its own skeleton
+    (:func:`~.root_metrics.driven_skeleton`): ``in_place`` keeps the root over the origin.
+    Each report's ``solve`` says how its takes were solved.
     """
     from ..parallel import map_in_order
     from ..progress import Progress
+    from ..solve import solve_kind
 
     if not all(isinstance(t, TestTake) for t in takes):
         takes = load_test_takes(takes)
@@ -206,7 +208,7 @@ def evaluate_packages(packages, takes, seeds=DEFAULT_SEEDS, labels=None, progres
                 for s, take_errors in enumerate(per_seed):
                     errors[m][s][t] = take_errors
             bar.update(1, item=take.name)
-    reports = [_report(package, names, takes, seeds, per_seed)
+    reports = [_report(package, names, takes, seeds, per_seed, solve_kind(package.model, causal))
                for package, per_seed in zip(packages, errors)]
     frame_errors = {name: [{"normalized_rms": per_seed[0][t]["normalized_rms"],
                             "joint_angle_deg_body": per_seed[0][t]["joint_angle_deg_body"]}
@@ -220,8 +222,8 @@ def evaluate_packages(packages, takes, seeds=DEFAULT_SEEDS, labels=None, progres
 class TakeWork:
     """What every take of one evaluation is measured with (sent with every take to a local
     process, once to each Dask worker): the model packages, the simulation seeds, the mounts
-    (or None), the simulation of the BVH takes (None: the project's own), and how the root is
-    solved: ``in_place`` (x = z = 0), ``causal`` (the live answer; else the offline solve)."""
+    (or None), the simulation of the BVH takes (None: the project's own), and how the takes are
+    solved: ``in_place`` (root x = z = 0), ``causal`` (as Live; else the offline solve)."""
 
     packages: list
     seeds: list
@@ -273,13 +275,13 @@ def _check_frames(take, q_synth, q_true):
                          f"poses for {q_true.shape} true ones")
 
 
-def compare_packages(packages, takes, seeds=DEFAULT_SEEDS):
+def compare_packages(packages, takes, seeds=DEFAULT_SEEDS, causal=False):
     """Reports of several models on the same takes and readings -> ``list[dict]`` (one
     :func:`evaluate_takes` report per model, in order)."""
-    return evaluate_packages(packages, takes, seeds).reports
+    return evaluate_packages(packages, takes, seeds, causal=causal).reports
 
 
-def evaluate_takes(package, takes, seeds=DEFAULT_SEEDS):
+def evaluate_takes(package, takes, seeds=DEFAULT_SEEDS, causal=False):
     """Evaluate one model on held-out takes over several simulation seeds -> report dict.
 
     ``package``: :class:`~mocap_core.modelfile.ModelPackage`; ``takes``: :class:`TestTake` list
@@ -287,7 +289,9 @@ def evaluate_takes(package, takes, seeds=DEFAULT_SEEDS):
     paths (BVH or database, see :func:`load_test_takes`); ``seeds``: simulation seeds (sensors
     of BVH takes simulated with each, through the layout perturbed with that seed).
 
-    Keys (:data:`REPORT_KEYS`): ``method``; ``frames`` (frames per seed); ``seeds``; the scalar
+    Keys (:data:`REPORT_KEYS`): ``method``; ``solve`` (``"offline"``: the take solved as a
+    whole, looking ahead; ``"causal"``: as Live); ``frames`` (frames per seed); ``seeds``; the
+    scalar
     metrics, each the mean over seeds of the value pooled over every frame of every take:
     ``normalized_rms``, ``joint_angle_deg`` (mean geodesic error over all joints), ``joint_angle_
     deg_body`` (all joints but the root), ``root_tilt_deg`` (heading removed), ``jitter`` and
@@ -308,14 +312,15 @@ def evaluate_takes(package, takes, seeds=DEFAULT_SEEDS):
     jitter, no captured root in a database take, no window where the capture travels, no floor
     of a model without root motion) are ``None``.
     """
-    return evaluate_packages([package], takes, seeds).reports[0]
+    return evaluate_packages([package], takes, seeds, causal=causal).reports[0]
 
 
-def _report(package, names, takes, seeds, per_seed):
-    """The report of one model from ``per_seed[s][t]`` take errors."""
+def _report(package, names, takes, seeds, per_seed, solve):
+    """The report of one model (solved the ``solve`` way) from ``per_seed[s][t]`` take
+    errors."""
     overall, spread = _across_seeds([_pooled(take_errors) for take_errors in per_seed])
-    report = {"method": package.method, **overall, "frames": _pooled(per_seed[0])["frames"],
-              "seeds": list(seeds), "spread": spread}
+    report = {"method": package.method, "solve": solve, **overall,
+              "frames": _pooled(per_seed[0])["frames"], "seeds": list(seeds), "spread": spread}
     report["per_take"] = {}
     for t, name in enumerate(names):
         mean, take_spread = _across_seeds([_pooled([take_errors[t]]) for take_errors in per_seed])

@@ -215,6 +215,13 @@ class PartsModel(Estimator):
         (:meth:`~.matching.MotionMatchingModel.root_motion`; None: none)."""
         return self.body_.root_motion()
 
+    def offline_solver(self):
+        """The :class:`~.offline.MatcherTakeSolver` of this fitted model (the offline solve of
+        a recorded take)."""
+        from .offline import MatcherTakeSolver
+
+        return MatcherTakeSolver.of(self)
+
     def synthesizer(self, smoothing=None):
         """A :class:`PartsSynthesizer`; ``smoothing`` (half-life, s) ``None`` takes each part's
         default."""
