@@ -35,6 +35,7 @@ import numpy as np
 from . import limits, quat
 from .data import take_stem
 from .errors import BVHError
+from .fileio import not_a_regular_file
 from .motion import Motion
 from .skeleton import Skeleton
 
@@ -65,6 +66,9 @@ def _read_text(path):
     At most ``limits.MAX_TEXT_BYTES`` are read (also of a decompressed file).
     """
     source = os.fspath(path)
+    problem = not_a_regular_file(source)
+    if problem:
+        raise BVHError(f"{source}: cannot read: {problem}")
     try:
         with _opener(path)(path, "rb") as stream:
             data = stream.read(limits.MAX_TEXT_BYTES + 1)

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from . import limits
+from . import jsonfields, limits
 from .errors import DatabaseError, MocapError
 from .npzfile import header_arrays, read_array, read_header, read_npz, read_skeleton, \
     skeleton_arrays, write_npz
@@ -179,19 +179,21 @@ def load_database(path):
 
 
 def _meta_field(path, meta, key, kind):
-    """``meta[key]`` checked to be of ``kind`` ('names', 'number', 'int', 'dict', 'object')."""
+    """``meta[key]`` checked to be of ``kind``: ``"names"`` (a list of strings), ``"fps"`` (a
+    frame rate within the limits, Hz), ``"seed"`` (an integer 0 to ``limits.MAX_SEED``) or
+    ``"dict"``."""
     if key not in meta:
         raise DatabaseError(f"{path}: damaged database: meta field '{key}' missing")
     value = meta[key]
-    valid = {
-        "names": isinstance(value, list) and all(isinstance(v, str) for v in value),
-        "number": isinstance(value, (int, float)) and not isinstance(value, bool)
-        and np.isfinite(value) and value > 0,
-        "int": isinstance(value, int) and not isinstance(value, bool),
-        "dict": isinstance(value, dict),
-    }[kind]
+    field = f"{path}: damaged database: meta field '{key}'"
+    if kind == "fps":
+        return jsonfields.number(value, field, DatabaseError, limits.MIN_FPS, limits.MAX_FPS, "Hz")
+    if kind == "seed":
+        return jsonfields.integer(value, field, DatabaseError, 0, limits.MAX_SEED)
+    valid = {"names": lambda: isinstance(value, list) and all(isinstance(v, str) for v in value),
+             "dict": lambda: isinstance(value, dict)}[kind]()
     if not valid:
-        raise DatabaseError(f"{path}: damaged database: meta field '{key}' is not valid")
+        raise DatabaseError(f"{field} is not valid")
     return value
 
 
@@ -206,11 +208,8 @@ def _database_from(path, arrays, meta):
     take_actions = _meta_field(path, meta, "take_actions", "names")
     joint_names = _meta_field(path, meta, "joint_names", "names")
     skeleton_names = _meta_field(path, meta, "skeleton_names", "names")
-    fps = float(_meta_field(path, meta, "fps", "number"))
-    problem = limits.fps_problem(fps)
-    if problem:
-        raise DatabaseError(f"{path}: damaged database: meta field 'fps': {problem}")
-    seed = _meta_field(path, meta, "seed", "int")
+    fps = _meta_field(path, meta, "fps", "fps")
+    seed = _meta_field(path, meta, "seed", "seed")
     metadata = _meta_field(path, meta, "metadata", "dict")
     _check_metadata(path, metadata, len(take_names))
     if len(take_actions) != len(take_names):
@@ -262,9 +261,8 @@ def _check_metadata(path, metadata, n_takes):
     if takes and len(takes) != n_takes:
         fail("takes", f"one object for each of the {n_takes} takes")
     for i, take in enumerate(takes):
-        count = take.get("outliers_replaced", 0)
-        if not isinstance(count, int) or isinstance(count, bool) or count < 0:
-            fail(f"takes[{i}].outliers_replaced", "a count")
+        jsonfields.integer(take.get("outliers_replaced", 0), f"{path}: damaged database: meta "
+                           f"field 'metadata.takes[{i}].outliers_replaced'", DatabaseError, 0)
     sources = metadata.get("sources", [])
     if not isinstance(sources, list) or not all(isinstance(s, str) for s in sources):
         fail("sources", "a list of file names")

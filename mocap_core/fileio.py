@@ -3,10 +3,13 @@ it when complete), and reads of text and JSON files whose errors name the file a
 
 import contextlib
 import json
-import math
 import os
 import secrets
 import shutil
+import stat
+
+from . import limits
+from .jsonfields import shown
 
 #: Suffix of the temporary file :func:`replacing` writes beside its target.
 PARTIAL_SUFFIX = ".part"
@@ -89,43 +92,78 @@ def write_text(path, text):
         handle.write(text)
 
 
-def read_text(path, error, what):
-    """The UTF-8 text of the file ``path``.
+def read_text(path, error, what, max_bytes=None):
+    """The UTF-8 text of the file ``path``, at most ``max_bytes`` bytes (default
+    ``limits.MAX_TEXT_BYTES``).
 
     ``error``: the exception class raised, ``"<path>: cannot read <what>: <reason>"``, when the
-    file cannot be opened or is not UTF-8.
+    file cannot be opened, is not a regular file (a folder, a device such as /dev/zero, a pipe
+    that would block), is larger or is not UTF-8.
     """
+    max_bytes = limits.MAX_TEXT_BYTES if max_bytes is None else max_bytes
     try:
+        problem = not_a_regular_file(path)
+        if problem:
+            raise error(f"{path}: cannot read {what}: {problem}")
         with open(path, encoding="utf-8") as handle:
-            return handle.read()
+            text = handle.read(max_bytes + 1)
     except (OSError, UnicodeDecodeError) as exc:
         reason = getattr(exc, "strerror", None) or exc
         raise error(f"{path}: cannot read {what}: {reason}") from None
+    if len(text) > max_bytes:
+        raise error(f"{path}: cannot read {what}: more than {max_bytes // 2 ** 20} MiB")
+    return text
+
+
+def not_a_regular_file(path):
+    """Why ``path`` is not a regular file to read (``"is a folder"``, ``"is a device or a pipe,
+    not a file"``), or None if it is one (or does not exist: opening it says so)."""
+    try:
+        mode = os.stat(path).st_mode
+    except (OSError, ValueError):
+        return None
+    if stat.S_ISDIR(mode):
+        return "is a folder, not a file"
+    if not stat.S_ISREG(mode):
+        return "is a device, a pipe or a socket, not a file"
+    return None
 
 
 def parse_json(text, source, error):
     """``json.loads(text)``; ``error`` ``"<source>:<line>: not valid JSON: <why>"`` if it is not,
     ``"<source>: not valid JSON: nested too deeply"`` for nesting beyond Python's recursion
-    limit."""
+    limit, ``"<source>: not valid JSON: an integer of <n> digits ..."`` for an integer longer
+    than ``limits.MAX_INTEGER_DIGITS`` (so every number of the document converts to a float;
+    see :mod:`~mocap_core.jsonfields` for the checks of its values)."""
     try:
-        return json.loads(text)
+        return json.loads(text, parse_int=bounded_int)
     except json.JSONDecodeError as exc:
         raise error(f"{source}:{exc.lineno}: not valid JSON: {exc.msg}") from None
     except RecursionError:
         raise error(f"{source}: not valid JSON: nested too deeply") from None
+    except LongInteger as exc:
+        raise error(f"{source}: not valid JSON: {exc}") from None
+
+
+class LongInteger(ValueError):
+    """An integer of a JSON text longer than ``limits.MAX_INTEGER_DIGITS``."""
+
+
+def bounded_int(digits):
+    """``int(digits)`` for ``json.loads(parse_int=...)``: LongInteger for an integer too long to
+    be a count or a seed (more than ``limits.MAX_INTEGER_DIGITS`` digits)."""
+    if len(digits.lstrip("-")) > limits.MAX_INTEGER_DIGITS:
+        raise LongInteger(f"an integer of {len(digits.lstrip('-'))} digits (at most "
+                           f"{limits.MAX_INTEGER_DIGITS})")
+    return int(digits)
 
 
 def check_format(document, source, error, what, fmt, version):
     """Check that the parsed JSON ``document`` is an object with ``"format": fmt`` and an integer
-    ``"version"`` of at most ``version``; ``error`` naming ``source`` and the field otherwise."""
+    ``"version"`` of 1 to ``version``; ``error`` naming ``source`` and the field otherwise."""
     if not isinstance(document, dict) or document.get("format") != fmt:
         raise error(f"{source}: not a {what} (field 'format' must be {fmt!r})")
     found = document.get("version")
-    if not isinstance(found, int) or isinstance(found, bool) or found > version:
-        raise error(f"{source}: field 'version': unsupported version {found!r} (this program "
-                    f"reads up to {version})")
-
-
-def is_finite_number(value):
-    """True for a JSON number (int or float, not bool) that is finite."""
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if not isinstance(found, int) or isinstance(found, bool) or not 1 <= found <= version:
+        raise error(f"{source}: field 'version': unsupported version {shown(found)} (this "
+                    f"program reads up to {version})")

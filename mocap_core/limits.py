@@ -31,6 +31,17 @@ MAX_READING_G = 1000.0
 #: Largest magnitude of a sensor mounting offset, m.
 MAX_SENSOR_OFFSET_M = 10.0
 
+#: Largest random seed (what numpy and scikit-learn accept): seeds are 0 to 2**32 - 1.
+MAX_SEED = 2 ** 32 - 1
+
+#: Longest integer a JSON file may hold, in digits (2**64 has 20): a longer one is refused when
+#: the file is parsed (``fileio.parse_json``), before Python's int-to-str limit (4300 digits)
+#: or a conversion to float (309 digits) could raise.
+MAX_INTEGER_DIGITS = 100
+
+#: Longest name (sensor, bone, serial, method, ...) read from a JSON file, in characters.
+MAX_NAME_CHARS = 256
+
 #: Bytes of one array member of an npz file, once read (2 GiB), and members of one file.
 MAX_ARRAY_BYTES = 2 ** 31
 MAX_NPZ_MEMBERS = 10_000

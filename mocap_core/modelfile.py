@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import jsonfields, limits
 from .errors import MocapError, ModelFileError
 from .methods.base import ArrayError, ModelContext, ParamError, prefixed
 from .methods.registry import METHODS, method_of
@@ -124,9 +125,9 @@ def load_model(path, layout=None):
                              f"(this program knows {', '.join(METHODS)})")
     params = _meta_value(path, meta, "params", dict)
     joint_names = _names(path, meta, "joint_names")
-    fps = _meta_value(path, meta, "fps", (int, float))
-    if not 0 < fps < float("inf"):
-        raise ModelFileError(f"{path}: field 'meta.fps' must be a positive number, got {fps}")
+    fps = jsonfields.number(_meta_value(path, meta, "fps", (int, float)),
+                            f"{path}: field 'meta.fps'", ModelFileError, limits.MIN_FPS,
+                            limits.MAX_FPS, "Hz")
     training = _meta_value(path, meta, "training", dict)
     package_layout = _layout(path, meta)
     skeleton = read_skeleton(path, arrays, _names(path, meta, "skeleton_names"), ModelFileError,

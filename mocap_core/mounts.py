@@ -38,12 +38,17 @@ from pathlib import Path
 
 import numpy as np
 
-from . import quat
+from . import jsonfields, quat
 from .errors import CalibrationError
-from .fileio import check_format, is_finite_number, parse_json, read_text, write_text
+from .fileio import check_format, parse_json, read_text, write_text
 
 FORMAT = "mocap-sensor-mounts"
 VERSION = 1
+#: Largest fit residual, degrees (an RMS angle between two directions is at most 180).
+MAX_RESIDUAL_DEG = 180.0
+#: Longest serial number of a remote, characters (a Bluetooth address has 17; a USB serial
+#: string at most 126).
+MAX_SERIAL_CHARS = 128
 
 
 @dataclass(frozen=True)
@@ -157,20 +162,21 @@ def parse_mount(item, where, sensor=None):
         raise CalibrationError(f"{where}' must be an object")
     if sensor is not None:
         item = {**item, "sensor": sensor}
-    for key in ("sensor", "bone"):
-        if not isinstance(item.get(key), str) or not item[key]:
-            raise CalibrationError(f"{where}.{key}' must be a non-empty string")
-    rotation = item.get("rotation")
-    if (not isinstance(rotation, list) or len(rotation) != 4
-            or not all(is_finite_number(v) for v in rotation) or not any(rotation)):
-        raise CalibrationError(f"{where}.rotation' must be 4 finite numbers wxyz, not all 0")
-    residual = item.get("residual_deg", 0.0)
-    if not is_finite_number(residual) or residual < 0:
-        raise CalibrationError(f"{where}.residual_deg' must be a number >= 0")
+    names = {key: jsonfields.name(item.get(key), f"{where}.{key}'", CalibrationError)
+             for key in ("sensor", "bone")}
+    rotation = jsonfields.rotation(item.get("rotation"), f"{where}.rotation'", CalibrationError)
+    residual = jsonfields.number(item.get("residual_deg", 0.0), f"{where}.residual_deg'",
+                                 CalibrationError, 0.0, MAX_RESIDUAL_DEG, "deg")
     serial = item.get("serial")
-    if serial is not None and (not isinstance(serial, str) or not serial):
-        raise CalibrationError(f"{where}.serial' must be a non-empty string when given")
-    return Mount(item["sensor"], item["bone"], rotation, residual, serial)
+    if serial is not None:
+        serial = check_serial(serial, f"{where}.serial'", CalibrationError)
+    return Mount(names["sensor"], names["bone"], rotation, residual, serial)
+
+
+def check_serial(serial, field, error):
+    """``serial``, a remote's serial number read from a file (text of at most
+    :data:`MAX_SERIAL_CHARS` printable characters), or ``error`` naming ``field``."""
+    return jsonfields.name(serial, field, error, max_chars=MAX_SERIAL_CHARS)
 
 
 # ---------------------------------------------------------------------------------------------

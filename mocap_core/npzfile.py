@@ -16,7 +16,7 @@ import numpy as np
 
 from . import limits
 from .bvh import joint_name_problem
-from .fileio import replacing
+from .fileio import LongInteger, bounded_int, not_a_regular_file, replacing
 from .skeleton import Skeleton
 
 #: The first bytes of a zip archive (``np.load`` reads such a file as an npz).
@@ -86,6 +86,9 @@ class NpzArchive(Mapping):
         self.path, self._error, self._noun = path, error, noun
         self._values = {}
         self._zip = None  # open while members are read: see close()
+        problem = not_a_regular_file(path)
+        if problem:
+            raise error(f"{path}: cannot read: {problem}")
         try:
             with open(path, "rb") as stream:
                 magic = stream.read(4)
@@ -211,12 +214,14 @@ def read_header(path, arrays, error, noun, fmt, version):
     if raw is None:
         raise error(f"{path}: damaged {noun}: field 'meta' missing or not a JSON string")
     try:
-        meta = json.loads(str(raw))
+        meta = json.loads(str(raw), parse_int=bounded_int)
     except json.JSONDecodeError as exc:
         raise error(f"{path}: damaged {noun}: field 'meta' is not JSON ({exc})") from exc
     except RecursionError:
         raise error(f"{path}: damaged {noun}: field 'meta' is not JSON (nested too "
                     "deeply)") from None
+    except LongInteger as exc:
+        raise error(f"{path}: damaged {noun}: field 'meta' holds {exc}") from None
     if not isinstance(meta, dict):
         raise error(f"{path}: damaged {noun}: field 'meta' is not a JSON object")
     return meta

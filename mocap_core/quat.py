@@ -52,9 +52,18 @@ def normalize(q):
 
 def as_unit(q):
     """``q (4,)`` scaled to unit length unless it already is within 1e-12, so a stored unit
-    quaternion reads back bit for bit (``normalize`` twice may change the last bit)."""
+    quaternion reads back bit for bit (``normalize`` twice may change the last bit). Huge or
+    tiny components (``[1e308, ...]``, whose norm overflows; ``[5e-324, 0, 0, 0]``, whose norm
+    underflows) are first divided by the largest one. A zero or non-finite ``q`` raises
+    ValueError."""
     q = np.asarray(q, dtype=np.float64)
-    return q if abs(float(np.sqrt(np.dot(q, q))) - 1.0) <= 1e-12 else normalize(q)
+    with np.errstate(over="ignore", under="ignore"):
+        norm = float(np.sqrt(np.dot(q, q)))
+    if abs(norm - 1.0) <= 1e-12:
+        return q
+    if np.all(np.isfinite(q)) and q.any() and not 1e-150 < norm < 1e150:
+        q = q / np.max(np.abs(q))
+    return normalize(q)
 
 
 def norms(q):

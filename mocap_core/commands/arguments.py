@@ -8,6 +8,7 @@ from pathlib import Path
 
 from .. import limits
 from ..errors import MocapError
+from ..fileio import not_a_regular_file
 
 
 def _integer(text):
@@ -54,8 +55,8 @@ def random_seed(text):
     """argparse type: a random seed, an integer 0 to 2**32 - 1 (what numpy and scikit-learn
     accept)."""
     value = _integer(text)
-    if not 0 <= value < 2 ** 32:
-        raise argparse.ArgumentTypeError(f"a seed must be 0 to {2 ** 32 - 1}: {text!r}")
+    if not 0 <= value <= limits.MAX_SEED:
+        raise argparse.ArgumentTypeError(f"a seed must be 0 to {limits.MAX_SEED}: {text!r}")
     return value
 
 
@@ -118,8 +119,9 @@ def check_outputs(outputs, inputs=(), force=False):
 
     ``outputs``/``inputs``: paths (None entries are options not given; input folders are
     allowed). MocapError naming the file for an output that is one of the inputs (even with
-    ``force``), two outputs naming one file, an output that is a folder or whose folder does not
-    exist or is not writable, and an existing output without ``force``.
+    ``force``), two outputs naming one file, an output that is a folder, a device or a pipe (it
+    would be replaced by a file) or whose folder does not exist or is not writable, and an
+    existing output without ``force``.
     """
     outputs = [Path(path) for path in outputs if path is not None]
     inputs = [Path(path) for path in inputs if path is not None]
@@ -131,8 +133,9 @@ def check_outputs(outputs, inputs=(), force=False):
         for other in outputs[:index]:
             if _same_file(path, other):
                 raise MocapError(f"{path}: named for two outputs ({other} too)")
-        if path.is_dir():
-            raise MocapError(f"{path}: is a folder, not a file")
+        problem = not_a_regular_file(path)
+        if problem:
+            raise MocapError(f"{path}: {problem}")
         folder = path.parent
         if not folder.is_dir():
             raise MocapError(f"{path}: folder {folder} does not exist")

@@ -21,16 +21,20 @@ player LED n). The default assignment follows the default layout: player k+1 fee
 it (the fields of a mounts file entry, :mod:`..mounts`). A mounting belongs to one device on one
 limb: it stays with its entry, so a remote keeps its calibration whatever player number it gets
 (an entry by serial) until it is calibrated again; an entry that names another remote or the
-other accelerometer is another device on that limb and carries no mount until calibrated. Files
-without mounts (written before calibration existed) load as before.
+other accelerometer is another device on that limb and carries no mount until calibrated. A
+mount's ``serial``, when a file gives one, must be the entry's ``remote`` (a mount of another
+remote is refused, not applied to this one). Files without mounts (written before calibration
+existed) load as before. Serials are at most ``mounts.MAX_SERIAL_CHARS`` printable characters.
 """
 
 import json
 from dataclasses import dataclass, replace
 
+from .. import jsonfields
 from ..errors import DeviceError
 from ..fileio import check_format, parse_json, read_text, write_text
-from ..mounts import Mounts, parse_mount
+from ..jsonfields import shown
+from ..mounts import Mounts, check_serial, parse_mount
 
 FORMAT = "mocap-sensor-assignment"
 VERSION = 1
@@ -165,16 +169,29 @@ def _entry(source, index, item):
     if not isinstance(item, dict):
         raise DeviceError(f"{where} must be an object")
     sensor, remote, accelerometer = item.get("sensor"), item.get("remote"), item.get("accelerometer")
-    if not isinstance(sensor, str) or not sensor:
-        raise DeviceError(f"{where}.sensor must be a sensor name")
-    if isinstance(remote, bool) or not (isinstance(remote, str) and remote or
-                                        isinstance(remote, int) and 1 <= remote <= MAX_PLAYERS):
+    sensor = jsonfields.name(sensor, f"{where}.sensor", DeviceError)
+    if isinstance(remote, str):
+        remote = check_serial(remote, f"{where}.remote", DeviceError)
+    elif isinstance(remote, bool) or not (isinstance(remote, int) and 1 <= remote <= MAX_PLAYERS):
         raise DeviceError(f"{where}.remote must be a serial (text) or a player number 1..4, "
-                          f"got {remote!r}")
+                          f"got {shown(remote)}")
     if accelerometer not in ACCELEROMETERS:
-        raise DeviceError(f"{where}.accelerometer must be 'wiimote' or 'nunchuk', got {accelerometer!r}")
+        raise DeviceError(f"{where}.accelerometer must be 'wiimote' or 'nunchuk', got "
+                          f"{shown(accelerometer)}")
     mount = item.get("mount")
     if mount is not None:
-        mount = replace(parse_mount(mount, f"{source}: field 'sensors[{index}].mount", sensor),
-                        serial=None)
+        mount = parse_mount(mount, f"{source}: field 'sensors[{index}].mount", sensor)
+        _check_mount_serial(mount.serial, remote, f"{where}.mount.serial")
+        mount = replace(mount, serial=None)
     return AssignmentEntry(sensor, remote, accelerometer, mount)
+
+
+def _check_mount_serial(serial, remote, field):
+    """A mount's own ``serial`` (the remote it was calibrated on) must be the entry's remote:
+    a mounting belongs to one device, so a mount of another remote (or of whichever remote
+    gets a player number) is refused rather than applied to the wrong one."""
+    if serial is None or serial == remote:
+        return
+    entry = f"remote {remote}" if isinstance(remote, str) else f"player {remote}"
+    raise DeviceError(f"{field} is {shown(serial)}, another remote than the entry's ({entry}); "
+                      "calibrate this remote again, or name it in 'remote'")

@@ -14,6 +14,7 @@ import numpy as np
 
 from .. import limits
 from ..errors import DeviceError
+from ..fileio import not_a_regular_file
 from ..sync import SnapshotBuffer
 from .wiimote import WiimoteProtocol
 
@@ -100,6 +101,9 @@ def parse_capture_line(line, path="<capture>", number=0):
 
 def read_capture(path):
     """Every record of the capture at ``path``; :class:`DeviceError` naming file and line."""
+    problem = not_a_regular_file(path)
+    if problem:
+        raise DeviceError(f"{path}: cannot read the capture: {problem}")
     try:
         with open(path, encoding="ascii", errors="replace") as handle:
             text = handle.read(limits.MAX_TEXT_BYTES + 1)

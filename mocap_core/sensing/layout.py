@@ -17,9 +17,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import limits, quat
+from .. import jsonfields, limits, quat
 from ..errors import SensorFileError
-from ..fileio import is_finite_number, parse_json, read_text, write_text
+from ..fileio import parse_json, read_text, write_text
+from ..jsonfields import shown
 from ..sensorfile import check_sensor_names
 from .accelerometers import DEVICES
 from .bones import resolve_bone
@@ -27,6 +28,8 @@ from .bones import resolve_bone
 #: Layout file format name and version.
 LAYOUT_FORMAT = "mocap-sensor-layout"
 LAYOUT_VERSION = 1
+#: Most sensors of a layout (a frame has 3 channels per sensor).
+MAX_SENSORS = 256
 
 
 @dataclass(frozen=True)
@@ -49,10 +52,6 @@ class SensorSpec:
                              f"+-{limits.MAX_SENSOR_OFFSET_M:g} m")
         if rotation.shape != (4,) or not np.all(np.isfinite(rotation)) or not rotation.any():
             raise ValueError(f"sensor {self.name!r}: rotation must be 4 finite numbers wxyz, not 0")
-        with np.errstate(over="ignore", under="ignore"):
-            norm = float(quat.norms(rotation)[0])
-        if not 0.0 < norm < math.inf:  # e.g. 1e-200 or 1e308: scale before normalizing
-            rotation = rotation / np.max(np.abs(rotation))
         if self.device not in DEVICES:
             raise ValueError(
                 f"sensor {self.name!r}: device {self.device!r} is not one of {', '.join(DEVICES)}"
@@ -272,36 +271,38 @@ def _parse_layout(document, source):
     def fail(field, message):
         raise SensorFileError(f"{source}: field {field!r}: {message}")
 
+    def field(name):
+        return f"{source}: field {name!r}:"
+
     if not isinstance(document, dict):
         fail("<top>", "expected a JSON object with 'sensors'")
     if document.get("format", LAYOUT_FORMAT) != LAYOUT_FORMAT:
-        fail("format", f"{document['format']!r} is not {LAYOUT_FORMAT!r}")
+        fail("format", f"{shown(document['format'])} is not {LAYOUT_FORMAT!r}")
     version = document.get("version", LAYOUT_VERSION)
-    if not isinstance(version, int) or isinstance(version, bool) or version > LAYOUT_VERSION:
-        fail("version", f"{version!r} is not a supported version (<= {LAYOUT_VERSION})")
+    if not isinstance(version, int) or isinstance(version, bool) or \
+            not 1 <= version <= LAYOUT_VERSION:
+        fail("version", f"{shown(version)} is not a supported version (1 to {LAYOUT_VERSION})")
     sensors = document.get("sensors")
     if not isinstance(sensors, list) or not sensors:
         fail("sensors", "missing or not a non-empty list")
+    if len(sensors) > MAX_SENSORS:
+        fail("sensors", f"{len(sensors)} sensors, more than {MAX_SENSORS}")
     specs = []
     for i, entry in enumerate(sensors):
         where = f"sensors[{i}]"
         if not isinstance(entry, dict):
             fail(where, "expected an object")
-        values = {}
-        for key, kind in (("name", str), ("bone", str), ("device", str)):
-            if not isinstance(entry.get(key), kind) or not entry[key]:
-                fail(f"{where}.{key}", "missing or not a non-empty string")
-            values[key] = entry[key]
-        for key, size in (("offset", 3), ("rotation", 4)):
-            value = entry.get(key)
-            if (not isinstance(value, list) or len(value) != size
-                    or not all(is_finite_number(v) for v in value)):
-                fail(f"{where}.{key}", f"missing or not a list of {size} finite numbers")
-            values[key] = value
+        values = {key: jsonfields.name(entry.get(key), field(f"{where}.{key}"), SensorFileError,
+                                       printable=key != "name")  # names: check_sensor_names
+                  for key in ("name", "bone", "device")}
+        values["offset"] = jsonfields.numbers(
+            entry.get("offset"), 3, field(f"{where}.offset"), SensorFileError,
+            -limits.MAX_SENSOR_OFFSET_M, limits.MAX_SENSOR_OFFSET_M, "m")
+        values["rotation"] = jsonfields.rotation(entry.get("rotation"),
+                                                 field(f"{where}.rotation"), SensorFileError)
         if values["device"] not in DEVICES:
-            fail(f"{where}.device", f"{values['device']!r} is not one of {', '.join(DEVICES)}")
-        if not any(values["rotation"]):
-            fail(f"{where}.rotation", "a zero quaternion is not a rotation")
+            fail(f"{where}.device", f"{shown(values['device'])} is not one of "
+                                    f"{', '.join(DEVICES)}")
         try:
             specs.append(SensorSpec(**values))
         except ValueError as error:

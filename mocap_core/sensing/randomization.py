@@ -39,6 +39,7 @@ import numpy as np
 
 from .. import quat
 from ..errors import MocapError
+from ..jsonfields import is_number
 from ..motion import Motion
 from ..skeleton import Skeleton
 from .accelerometers import DEVICES
@@ -113,7 +114,7 @@ class Ranges:
         for name, (low, high) in pairs.items():
             value = getattr(self, name)
             if (not isinstance(value, tuple) or len(value) != 2
-                    or not all(_is_number(v) for v in value)
+                    or not all(is_number(v) for v in value)
                     or not low <= value[0] <= value[1] <= high):
                 raise ValueError(f"randomization range {name!r}: expected (low, high) with "
                                  f"{low:g} <= low <= high <= {high:g}, got {value!r}")
@@ -122,12 +123,12 @@ class Ranges:
                    "plain": 1.0}
         for name, high in scalars.items():
             value = getattr(self, name)
-            if not _is_number(value) or not 0.0 <= value <= high:
+            if not is_number(value) or not 0.0 <= value <= high:
                 raise ValueError(f"randomization range {name!r}: expected a number from 0 to "
                                  f"{high:g}, got {value!r}")
         rates = self.differentiation_fps
         if (not isinstance(rates, tuple) or not rates
-                or not all(r is None or (_is_number(r) and 1.0 <= r <= 10000.0) for r in rates)):
+                or not all(r is None or (is_number(r) and 1.0 <= r <= 10000.0) for r in rates)):
             raise ValueError("randomization range 'differentiation_fps': expected a non-empty "
                              f"list of rates in Hz (null: the take's rate), got {rates!r}")
 
@@ -151,10 +152,6 @@ class Ranges:
             return cls(**document)
         except (TypeError, ValueError) as error:
             raise MocapError(f"{source}: {error}") from None
-
-
-def _is_number(value):
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 @dataclass(frozen=True, eq=False)
