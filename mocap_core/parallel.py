@@ -23,8 +23,11 @@ reached, a worker lost and a missing Dask raise one-line :class:`~.errors.MocapE
 """
 
 import os
+import re
+import socket
 
 from .errors import MocapError
+from .terminal import printable
 
 #: Seconds to wait for a Dask scheduler before giving up.
 CONNECT_TIMEOUT_S = 10
@@ -98,16 +101,135 @@ def _on_cluster(function, items, address, shared, order):
 
 def connect(address):
     """A Dask distributed ``Client`` of the scheduler at ``address``; MocapError (one line) when
-    Dask is missing or the scheduler cannot be reached in :data:`CONNECT_TIMEOUT_S` s."""
+    the address does not parse (:func:`scheduler_address`), Dask is missing, nothing answers
+    there as a Dask scheduler within :data:`CONNECT_TIMEOUT_S` s (a closed port, a server of
+    another kind, one that accepts and stays silent) or the client cannot start. A client that
+    failed to start is closed at once, so nothing is printed later (Dask's ``Client.__del__``
+    would otherwise time out 20 s after the error)."""
+    address = scheduler_address(address)
+    _reach(address)
     try:
         from distributed import Client
     except ImportError:
         raise MocapError(f"--scheduler {address}: Dask distributed is not installed (pip install "
                          f"'lowcost-mocap[cluster]')") from None
+    _identify_scheduler(address)
     try:
         return Client(address, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
     except (OSError, TimeoutError, ValueError, TypeError) as error:
+        _close_unstarted_client(error, Client)
         raise MocapError(f"scheduler {address}: cannot connect ({_first_line(error)})") from None
+
+
+#: The schemes of Dask's network transports that ``--scheduler`` accepts.
+SCHEMES = ("tcp", "tls", "ws", "wss")
+#: Dask's default scheduler port, used when an address gives none.
+DEFAULT_PORT = 8786
+_HOST = re.compile(r"[A-Za-z0-9]([A-Za-z0-9.-]{0,251}[A-Za-z0-9])?")
+
+
+def scheduler_address(text):
+    """``text`` (``[scheme://]host[:port]``) checked and written in full, ``tcp://host:8786``;
+    MocapError naming it when it is not an address a Dask client can reach: another scheme
+    (:data:`SCHEMES`; ``inproc://`` is this process only), a host that is not a name, an IPv4 or
+    a bracketed IPv6 address, a port outside 1 to 65535, a path or a query."""
+    text = str(text)
+    shown_text = printable(text if len(text) <= 80 else text[:77] + "...")
+
+    def fail(why):
+        raise MocapError(f"--scheduler {shown_text}: not a scheduler address ({why}; expected "
+                         f"tcp://host:{DEFAULT_PORT})")
+
+    scheme, separator, location = text.rpartition("://")
+    scheme = scheme.lower() if separator else "tcp"
+    if scheme not in SCHEMES:
+        fail(f"scheme {scheme!r} is not one of {', '.join(SCHEMES)}" if scheme else "no scheme")
+    if any(c in location for c in "/?#@ ") or not location.isprintable():
+        fail("only host and port may follow the scheme")
+    if location.startswith("["):
+        host, bracket, rest = location[1:].partition("]")
+        if not bracket or not _is_ipv6(host):
+            fail("an IPv6 address goes in brackets: [::1]:8786")
+        shown_host = f"[{host}]"
+    else:
+        host, colon, rest = location.partition(":")
+        rest = colon + rest
+        if not _HOST.fullmatch(host):
+            fail("no host name" if not host else f"{host[:40]!r} is not a host name")
+        shown_host = host
+    port = DEFAULT_PORT
+    if rest:
+        digits = rest[1:]
+        if not rest.startswith(":") or not digits.isdigit() or len(digits) > 5 \
+                or not 1 <= int(digits) <= 65535:
+            fail(f"port {rest[1:][:20]!r} is not a number from 1 to 65535")
+        port = int(digits)
+    return f"{scheme}://{shown_host}:{port}"
+
+
+def _is_ipv6(host):
+    try:
+        socket.inet_pton(socket.AF_INET6, host)
+    except (OSError, ValueError):
+        return False
+    return True
+
+
+def _reach(address):
+    """Open and close a TCP connection to the host and port of ``address`` (checked by
+    :func:`scheduler_address`): MocapError at once for an unknown host or a closed port (Dask
+    would retry until its timeout)."""
+    location = address.partition("://")[2]
+    host, _, port = location.rpartition(":")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), CONNECT_TIMEOUT_S).close()
+    except socket.gaierror as error:
+        raise MocapError(f"scheduler {address}: cannot connect (unknown host: "
+                         f"{printable(error.strerror or error)})") from None
+    except OSError as error:
+        raise MocapError(f"scheduler {address}: cannot connect "
+                         f"({printable(error.strerror or error)})") from None
+
+
+def _identify_scheduler(address):
+    """Ask the server at ``address`` who it is, within :data:`CONNECT_TIMEOUT_S` s, in an event
+    loop of its own: MocapError unless a Dask scheduler answers (nothing listening, a server of
+    another kind, one that never answers)."""
+    import asyncio
+    from concurrent.futures import ThreadPoolExecutor
+
+    from distributed.core import rpc
+
+    async def identity():
+        async with rpc(address, timeout=CONNECT_TIMEOUT_S) as scheduler:
+            return await scheduler.identity()
+
+    try:
+        with ThreadPoolExecutor(1) as pool:  # its own thread: the caller may run an event loop
+            answer = pool.submit(asyncio.run, asyncio.wait_for(identity(), CONNECT_TIMEOUT_S)) \
+                .result()
+    except (OSError, TimeoutError, asyncio.TimeoutError, ValueError, TypeError) as error:
+        raise MocapError(f"scheduler {address}: cannot connect ({_first_line(error)})") from None
+    except Exception:  # the reply of a server that is not Dask's (any decoding error)
+        raise MocapError(f"scheduler {address}: not a Dask scheduler (its reply is not Dask's "
+                         "protocol)") from None
+    if not isinstance(answer, dict) or answer.get("type") != "Scheduler":
+        raise MocapError(f"scheduler {address}: not a Dask scheduler (it answered "
+                         f"{printable(repr(answer)[:60])})")
+
+
+def _close_unstarted_client(error, client_class):
+    """Close the client whose constructor raised ``error`` (found in the traceback's frames)."""
+    traceback = error.__traceback__
+    while traceback is not None:
+        client = traceback.tb_frame.f_locals.get("self")
+        if isinstance(client, client_class):
+            try:
+                client.close(timeout=CONNECT_TIMEOUT_S)
+            except Exception:  # closing what never started: nothing is left to say
+                pass
+            return
+        traceback = traceback.tb_next
 
 
 def _result(future, address):
@@ -124,4 +246,4 @@ def _result(future, address):
 
 def _first_line(error):
     text = str(error).strip() or type(error).__name__
-    return text.splitlines()[0]
+    return printable(text.splitlines()[0])
