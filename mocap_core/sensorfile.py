@@ -11,6 +11,7 @@ much. A crash mid-write leaves a truncated last line (fewer fields, or no line e
 raises :class:`SensorFileError` as ``file:line: message``.
 """
 
+import contextlib
 import math
 import os
 import time
@@ -21,7 +22,7 @@ import numpy as np
 
 from . import limits
 from .errors import SensorFileError
-from .fileio import replacing
+from .fileio import not_a_regular_file, replacing
 
 AXES = ("x", "y", "z")
 
@@ -146,6 +147,9 @@ def read_sensor_csv(path, layout=None):
     non-numeric or non-finite field, time not strictly increasing.
     """
     path = os.fspath(path)
+    problem = not_a_regular_file(path)
+    if problem:
+        raise SensorFileError(f"{path}: cannot read: {problem}")
     try:
         with open(path, encoding="utf-8", newline="") as handle:
             text = handle.read(limits.MAX_TEXT_BYTES + 1)
@@ -186,9 +190,11 @@ def _reorder(path, recording, wanted):
     """The recording with the frame columns of the ``wanted`` sensors, in that order."""
     missing = [name for name in wanted if name not in recording.sensor_names]
     if missing:
+        names = recording.sensor_names
+        listed = ", ".join(names[:12]) + (f", ... ({len(names)} sensors)" if len(names) > 12
+                                          else "")
         raise SensorFileError(
-            f"{path}:1: sensor {missing[0]!r} of the layout is missing "
-            f"(the file has {', '.join(recording.sensor_names)})"
+            f"{path}:1: sensor {missing[0]!r} of the layout is missing (the file has {listed})"
         )
     columns = [3 * recording.sensor_names.index(name) + a for name in wanted for a in range(3)]
     return SensorRecording(recording.times, recording.frames[:, columns], wanted)
@@ -243,6 +249,11 @@ class SensorCSVWriter:
     old file survives until the new one is complete. Times must strictly increase (at the
     written precision, 1 us) and readings be finite (ValueError otherwise), so every file
     written reads back. Also a context manager.
+
+    A write that fails (a full disk, a file-size limit) raises :class:`SensorFileError`, one line
+    saying what was saved: a new file is cut back to the rows synced before the failure (every
+    one complete: ``frames_synced``; removed if it holds none), a replaced file is left as it
+    was. The writer is closed then; later calls do nothing.
     """
 
     def __init__(self, path, sensor_names, flush_interval=FLUSH_INTERVAL, overwrite=False,
@@ -252,49 +263,114 @@ class SensorCSVWriter:
         self.sensor_names = self._rows.sensor_names
         self.flush_interval = float(flush_interval)
         self.frames_written = 0
+        self.frames_synced = 0
+        self.failed = False
         self._clock = clock
         self._replacing = None
+        self._bytes = self._synced_bytes = 0
+        self._last_time = self._synced_time = None
         target = self.path
         if os.path.lexists(self.path):
             if not overwrite:
                 raise FileExistsError(_exists_message(self.path))
             self._replacing = replacing(self.path)
             target = self._replacing.__enter__()
-        self._file = open(target, "w" if self._replacing else "x", encoding="utf-8",
-                          newline="\n")
-        self._file.write(self._rows.header())
+        try:
+            self._file = open(target, "w" if self._replacing else "x", encoding="utf-8",
+                              newline="\n")
+        except BaseException:
+            if self._replacing is not None:
+                self._replacing.__exit__(None, None, None)
+            raise
+        self._append(self._rows.header())
         self.flush()
 
     def write(self, t, frame):
         """Append one row: time ``t`` s, ``frame`` (3S,) g."""
-        self._file.write(self._rows.row(t, frame))
+        if self.failed:
+            return
+        self._append(self._rows.row(t, frame))
+        self._last_time = float(t)
         self.frames_written += 1
         self.flush_if_due()
 
+    def _append(self, text):
+        try:
+            self._file.write(text)
+        except OSError as error:
+            self._fail(error)
+        self._bytes += len(text)  # ASCII: one byte a character
+
     def flush_if_due(self):
         """:meth:`flush` if ``flush_interval`` s have passed since the last sync."""
-        if self._clock() - self._synced_at >= self.flush_interval:
+        if not self.failed and self._clock() - self._synced_at >= self.flush_interval:
             self.flush()
 
     def flush(self):
         """Write buffered rows to the disk (flush and fsync)."""
-        self._file.flush()
-        os.fsync(self._file.fileno())
+        if self.failed:
+            return
+        try:
+            self._file.flush()
+            os.fsync(self._file.fileno())
+        except OSError as error:
+            self._fail(error)
         self._synced_at = self._clock()
+        self.frames_synced, self._synced_bytes = self.frames_written, self._bytes
+        self._synced_time = self._last_time
 
     def close(self):
         """Flush, sync and close the file (idempotent); an overwritten file is replaced now."""
-        if not self._file.closed:
-            self.flush()
-            self._file.close()
-            if self._replacing is not None:
+        if self.failed or self._file.closed:
+            return
+        self.flush()
+        self._file.close()
+        if self._replacing is not None:
+            try:
                 self._replacing.__exit__(None, None, None)
+            except OSError as error:
+                self.failed = True
+                raise SensorFileError(self._lost_message(error)) from None
+
+    def _fail(self, error):
+        """Close the file after the failed write ``error`` and raise what was saved."""
+        self.failed = True
+        with contextlib.suppress(OSError):
+            self._file.close()  # its buffered rows cannot be written: dropped
+        if self._replacing is not None:
+            with contextlib.suppress(OSError):
+                self._replacing.__exit__(type(error), error, None)  # removes the new file
+            raise SensorFileError(self._lost_message(error)) from None
+        try:
+            if self.frames_synced == 0:
+                os.remove(self.path)
+            else:
+                os.truncate(self.path, self._synced_bytes)  # any half-written row goes
+        except OSError:
+            pass
+        raise SensorFileError(self._saved_message(error)) from None
+
+    def _lost_message(self, error):
+        return (f"{self.path}: cannot write: {_reason(error)}; the new take was not saved, "
+                "the old file is kept as it was")
+
+    def _saved_message(self, error):
+        if self.frames_synced == 0:
+            return f"{self.path}: cannot write: {_reason(error)}; nothing was saved"
+        return (f"{self.path}: cannot write: {_reason(error)}; the take is saved up to there, "
+                f"{self.frames_synced} frames ({self._synced_time:.2f} s)")
 
     def __enter__(self):
         return self
 
     def __exit__(self, *exc_info):
         self.close()
+
+
+def _reason(error):
+    """The reason of an OSError without the file name."""
+    reason = error.strerror or str(error)
+    return reason.removeprefix("cannot write: ")
 
 
 def write_sensor_csv(path, times, frames, sensor_names, overwrite=False):

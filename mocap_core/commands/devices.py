@@ -4,7 +4,7 @@ import sys
 import time
 from pathlib import Path
 
-from ..errors import DeviceError, MocapError
+from ..errors import DeviceError, MocapError, SensorFileError
 from ..terminal import printable
 from .arguments import (check_outputs, frame_rate, load_layout, non_negative_float,
                         positive_float)
@@ -230,16 +230,26 @@ def run_record(args):
         print(f"recording to {args.output}" + ("" if args.seconds else " (Ctrl-C to stop)")
               + (f"; its sensors' mounts are in {beside}" if beside else ""), flush=True)
         try:
-            recorder.start()
-            while not recorder.wait(0.2):
-                pass
-        except KeyboardInterrupt:
-            pass
-        finally:
-            recorder.stop()
+            _record_until_done(recorder)
+        except SensorFileError:
+            if beside and not args.output.exists():  # nothing saved: no mounts of nothing
+                save_take_mounts(args.output, None)
+            raise
     print(f"wrote {recorder.frames_written} frames to {args.output}"
           + (f" ({recorder.frames_missed} frames missed)" if recorder.frames_missed else ""))
     return 0
+
+
+def _record_until_done(recorder):
+    """Run ``recorder`` until it ends or Ctrl-C; a failed write raises its SensorFileError."""
+    try:
+        recorder.start()
+        while not recorder.wait(0.2):
+            pass
+    except KeyboardInterrupt:
+        pass
+    finally:
+        recorder.stop()
 
 
 def run_decode(args):

@@ -11,6 +11,7 @@ file start at 0 s at the first recorded frame.
 import threading
 import time
 
+from ..errors import SensorFileError
 from ..sensorfile import FLUSH_INTERVAL, SensorCSVWriter
 
 
@@ -47,6 +48,7 @@ class Recorder:
         self._t0 = None
         self._stop = threading.Event()
         self._thread = None
+        self.error = None
 
     def poll(self):
         """Write every frame that arrived since the last call and sync the file when due;
@@ -81,10 +83,13 @@ class Recorder:
 
     def _run(self):
         try:
-            while not self._stop.is_set() and self.poll():
-                self._stop.wait(self.poll_interval)
-        finally:
-            self.close()
+            try:
+                while not self._stop.is_set() and self.poll():
+                    self._stop.wait(self.poll_interval)
+            finally:
+                self.close()
+        except SensorFileError as error:  # the file cannot be written: raised by stop()
+            self.error = error
 
     def wait(self, timeout=None):
         """Block until the recording thread ends (``seconds`` reached, source finished, or
@@ -95,15 +100,18 @@ class Recorder:
         return not self._thread.is_alive()
 
     def stop(self):
-        """Write what is left, close the file and end the thread."""
+        """Write what is left, close the file and end the thread; a write that failed on the
+        thread is raised here (:class:`SensorFileError` saying what was saved)."""
         self._stop.set()
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join()
+        if self.error is not None:
+            raise self.error
         self.poll()
         self.close()
 
     def close(self):
-        """Close the file (idempotent)."""
+        """Close the file (idempotent; SensorFileError if its last write fails)."""
         self.done = True
         self.writer.close()
 
