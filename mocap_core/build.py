@@ -247,6 +247,9 @@ def _recorded_frames(path, csv_path, resampled, layout, strike_joint):
     if strike_joint not in resampled.skeleton.names:
         raise DatabaseError(f"{path}: strike joint {strike_joint!r} not in the skeleton")
     record = read_sensor_csv(csv_path, layout=layout)
+    if record.n_frames == 0:
+        raise DatabaseError(f"{csv_path}: no frames: the recording beside {path} holds no "
+                            "readings (remove it to simulate the take)")
     fps = resampled.fps
     start, stop = float(record.times[0]), float(record.times[-1])
     problem = limits.frames_problem(np.floor((stop - start) * fps + 1e-9) + 1)
