@@ -18,10 +18,11 @@ PROG = "python -m mocap_core"
 
 class OneLineParser(argparse.ArgumentParser):
     """An ArgumentParser whose errors are one line, ``error: <command>: <message>`` (exit 2),
-    instead of the usage text and the message."""
+    instead of the usage text and the message (a parser of another program, a product script,
+    names itself: ``error: <prog>: <message>``)."""
 
     def error(self, message):
-        command = self.prog[len(PROG):].strip()
+        command = self.prog[len(PROG):].strip() if self.prog.startswith(PROG) else self.prog
         where = f"{command}: " if command else ""
         self.exit(2, f"error: {where}{printable(message)} (see --help)\n")
 

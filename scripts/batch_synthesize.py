@@ -32,7 +32,6 @@ empty scene instead of the default one (no cube, camera or light). Errors print 
 safe-replace helper (an existing one survives a failure) and never over one of the inputs.
 """
 
-import argparse
 import os
 import sys
 from pathlib import Path
@@ -47,7 +46,10 @@ def script_arguments(argv):
 
 
 def parse_args(arguments):
-    parser = argparse.ArgumentParser(
+    """The script's options (errors one line, as the command line's: ``OneLineParser``)."""
+    from lowcost_mocap.mocap_core.cli import OneLineParser
+
+    parser = OneLineParser(
         prog="batch_synthesize.py",
         description="Bake sensor takes onto an armature with a trained model and save a .blend.")
     parser.add_argument("--model", required=True, type=Path, help="model file (.npz)")
@@ -156,13 +158,10 @@ def run(args):
     from lowcost_mocap.mocap_core.mounts import take_mounts
 
     output = args.output.resolve()
-    output.parent.mkdir(parents=True, exist_ok=True)
     check_outputs([output], [args.model, *args.sensors, args.bone_map, args.mounts, args.blend,
                              args.captured], force=True)
     if args.blend is not None:
-        if not args.blend.is_file():
-            raise FileNotFoundError(f"{args.blend}: no such .blend file")
-        bpy.ops.wm.open_mainfile(filepath=str(args.blend.resolve()))
+        open_blend(bpy, args.blend)
     if args.empty_scene:
         bpy.ops.wm.read_homefile(use_empty=True)
     package = load_model(args.model)
@@ -196,6 +195,29 @@ def run(args):
         bpy.ops.wm.save_as_mainfile(filepath=partial, check_existing=False, copy=True)
     print(f"wrote {output}", flush=True)
     return baked
+
+
+#: The first bytes of a .blend file: plain, gzip- or zstd-compressed.
+BLEND_MAGIC = (b"BLENDER", b"\x1f\x8b", b"\x28\xb5\x2f\xfd")
+
+
+def open_blend(bpy, path):
+    """Open the .blend file ``path`` in Blender; MocapError (one line) for a missing file or one
+    Blender cannot read (not a .blend, damaged, empty)."""
+    from lowcost_mocap.mocap_core import MocapError
+    from lowcost_mocap.mocap_core.terminal import printable
+
+    if not path.is_file():
+        raise MocapError(f"{path}: no such .blend file")
+    with open(path, "rb") as stream:
+        if not stream.read(7).startswith(BLEND_MAGIC):
+            raise MocapError(f"{path}: not a .blend file")
+    try:
+        bpy.ops.wm.open_mainfile(filepath=str(path.resolve()))
+    except RuntimeError as error:
+        reason = next((line for line in str(error).splitlines() if line.strip()), "")
+        raise MocapError(f"{path}: cannot open it as a .blend file "
+                         f"({printable(reason.removeprefix('Error: ').strip())})") from None
 
 
 def synthesized_takes(args):
@@ -234,8 +256,8 @@ def take_poses(model_and_mounts, csv_path):
 
 
 def main(argv=None):
-    args = parse_args(script_arguments(sys.argv if argv is None else argv))
     import_repository_package()
+    args = parse_args(script_arguments(sys.argv if argv is None else argv))
     from lowcost_mocap.mocap_core import MocapError
 
     try:
