@@ -62,15 +62,16 @@ class TrainingJob(TrainingProcess):
     ``cancel``, ``stage``, ``error``, ``cancelled``, ``process``).
 
     ``inputs``: a database file (``.npz``), or BVH files and folders (one path or a list; then a
-    database is built with the sensor simulation seeded by ``seed``).
+    database is built with the sensor simulation seeded by ``seed``). ``replace``: an existing
+    ``output_path`` may be replaced (ask the user first); without it the job fails in one line.
     """
 
-    def __init__(self, inputs, method, params, output_path, seed=0):
+    def __init__(self, inputs, method, params, output_path, seed=0, replace=False):
         inputs = _input_paths(inputs)
         if not inputs:
             raise ValueError("no training data given")
         super().__init__(TrainingSpec(inputs=inputs, method=method, output=str(Path(output_path)),
-                                      params=dict(params), seed=int(seed)))
+                                      params=dict(params), seed=int(seed), replace=replace))
 
     @property
     def output_path(self):

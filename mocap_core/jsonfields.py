@@ -7,14 +7,11 @@ it (``"m.json: field 'sensors[0].rotation'"``) and the ``error`` class to raise,
 value converted (a float, an int, a tuple, a str); a bad value raises ``error("<field> <why>")``,
 one line (``field`` ends as the file's messages do: ``"...field 'offset':"`` or ``"...'offset'"``). :func:`~mocap_core.fileio.parse_json` already refuses integers too long to convert
 (``limits.MAX_INTEGER_DIGITS``), so every number here converts to a float without overflowing.
-Numpy only.
+Numpy is needed by :func:`rotation` only.
 """
 
 import math
 
-import numpy as np
-
-from . import quat
 from .limits import MAX_NAME_CHARS
 
 
@@ -76,7 +73,9 @@ def rotation(value, field, error):
     if not isinstance(value, list) or len(value) != 4 or not all(map(is_number, value)) \
             or not any(value):
         raise error(f"{field} must be 4 finite numbers wxyz, not all 0 (got {shown(value)})")
-    return tuple(quat.as_unit(np.array([float(v) for v in value])).tolist())
+    from . import quat  # numpy: only for rotations (this module imports without it)
+
+    return tuple(quat.as_unit([float(v) for v in value]).tolist())
 
 
 def name(value, field, error, max_chars=MAX_NAME_CHARS, printable=True):

@@ -108,20 +108,21 @@ def joint_list(text):
     return names
 
 
-def refuse_overwrite(path, force):
-    """MocapError if ``path`` exists and ``force`` is not set (never lose the user's data)."""
+def refuse_overwrite(path, force, overwrite="--force"):
+    """MocapError if ``path`` exists and ``force`` is not set (never lose the user's data);
+    ``overwrite``: what the message tells to give to overwrite it."""
     if os.path.lexists(path) and not force:
-        raise MocapError(f"{path}: already exists (use --force to overwrite it)")
+        raise MocapError(f"{path}: already exists (use {overwrite} to overwrite it)")
 
 
-def check_outputs(outputs, inputs=(), force=False):
+def check_outputs(outputs, inputs=(), force=False, overwrite="--force"):
     """Refuse, before any work is done, output files that would lose data or fail at the end.
 
     ``outputs``/``inputs``: paths (None entries are options not given; input folders are
     allowed). MocapError naming the file for an output that is one of the inputs (even with
     ``force``), two outputs naming one file, an output that is a folder, a device or a pipe (it
     would be replaced by a file) or whose folder does not exist or is not writable, and an
-    existing output without ``force``.
+    existing output without ``force`` (``overwrite``: the option the message names).
     """
     outputs = [Path(path) for path in outputs if path is not None]
     inputs = [Path(path) for path in inputs if path is not None]
@@ -141,7 +142,7 @@ def check_outputs(outputs, inputs=(), force=False):
             raise MocapError(f"{path}: folder {folder} does not exist")
         if not os.access(folder, os.W_OK | os.X_OK):
             raise MocapError(f"{path}: cannot write: folder {folder} is not writable")
-        refuse_overwrite(path, force)
+        refuse_overwrite(path, force, overwrite)
 
 
 def _same_file(a, b):

@@ -141,15 +141,13 @@ def training_params(method, args):
         if option is None:
             raise MocapError(f"train: --{flag} does not apply to --method {method}")
         params[option.name] = None if option.param.none_label and value == 0 else value
-    declared = METHODS[method].model.params
-    if "random_state" in declared:
+    if "random_state" in METHODS[method].model.params:
         params["random_state"] = args.seed
     flags = {option.name: option.flag for option in METHODS[method].options()}
-    for name, value in params.items():
-        try:
-            declared[name].validate(name, value)
-        except ParamError as error:
-            raise MocapError(f"train: --{flags.get(name, 'seed')}: {error}") from None
+    try:
+        METHODS[method].check_params(params)
+    except ParamError as error:
+        raise MocapError(f"train: --{flags.get(error.name, 'seed')}: {error}") from None
     return params
 
 

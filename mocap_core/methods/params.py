@@ -11,6 +11,8 @@ crafted file with a parameter of ``10**12`` is refused before anything is alloca
 import math
 from dataclasses import dataclass, field, fields
 
+from ..jsonfields import is_number, shown
+
 
 class ParamError(ValueError):
     """A parameter value outside its declaration; ``name`` is the parameter."""
@@ -56,11 +58,11 @@ class Param:
                 raise ParamError(name, "must be given (None is not allowed)")
             return
         if not _is_kind(value, self.kind):
-            raise ParamError(name, f"{value!r} is not of kind {self.kind.__name__}")
+            raise ParamError(name, f"{shown(value)} is not of kind {self.kind.__name__}")
         if self.kind in (int, float):
             self._check_bounds(name, value)
         if self.kind is str and self.choices and value not in self.choices:
-            raise ParamError(name, f"{value!r} is not one of {', '.join(self.choices)}")
+            raise ParamError(name, f"{shown(value)} is not one of {', '.join(self.choices)}")
         if self.kind is list:
             if len(value) > self.max_items:
                 raise ParamError(name, f"{len(value)} entries, at most {self.max_items}")
@@ -77,13 +79,13 @@ class Param:
                 raise ParamError(name, str(error)) from error
 
     def _check_bounds(self, name, value):
-        if not math.isfinite(value):
+        if not is_number(value):  # NaN or infinite (an integer of any size is finite)
             raise ParamError(name, f"{value!r} is not finite")
         low = -math.inf if self.low is None else self.low
         high = math.inf if self.high is None else self.high
         if not low <= value <= high:
             unit = f" {self.unit}" if self.unit else ""
-            raise ParamError(name, f"{value!r} is outside {low:g} .. {high:g}{unit}")
+            raise ParamError(name, f"{shown(value)} is outside {low:g} .. {high:g}{unit}")
 
 
 def _is_kind(value, kind):

@@ -17,6 +17,7 @@ from .baselines import MeanPoseModel, NearestNeighbourModel
 from .guided import GuidedModel
 from .manifold import ManifoldModel
 from .matching import MotionMatchingModel
+from .params import ParamError
 from .parts import PartsModel
 from .windowed import WindowedKNNModel
 
@@ -67,6 +68,20 @@ class MethodSpec:
                 raise ValueError(f"method {self.name!r} fixes {name}={value!r}, got "
                                  f"{params[name]!r}")
         return self.model(**{**params, **self.fixed})
+
+    def check_params(self, params):
+        """Check ``params`` (``{name: value}``) as a training of this method may be given them:
+        each a parameter of the model, none of the fixed ones set otherwise, each value within
+        its declaration -> ParamError naming the first that is not."""
+        declared = self.model.params
+        for name, value in params.items():
+            if name not in declared:
+                raise ParamError(name, f"method {self.name!r} has no such parameter (its "
+                                       f"parameters: {', '.join(declared)})")
+            if name in self.fixed and value != self.fixed[name]:
+                raise ParamError(name, f"method {self.name!r} fixes it to "
+                                       f"{self.fixed[name]!r}")
+            declared[name].validate(name, value)
 
     def describes(self, model):
         """True when ``model`` is of this method: its class, and the fixed parameters."""

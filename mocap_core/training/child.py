@@ -1,5 +1,6 @@
 """The child of a training (``python -m mocap_core.training.child``): reads the job from stdin's
-first line, runs it (:func:`~.job.train`) under the one-line error policy of
+first line (:meth:`~.job.TrainingSpec.from_line`: a malformed one is one line, no traceback),
+runs it (:func:`~.job.train`) under the one-line error policy of
 :func:`~mocap_core.errors.guarded`, and stops when its parent closes stdin or sends SIGTERM."""
 
 import _thread
@@ -7,8 +8,8 @@ import signal
 import sys
 import threading
 
-from ..errors import INTERRUPTED_STATUS, guarded
-from .job import TrainingSpec, message_line, train
+from ..errors import INTERRUPTED_STATUS, MocapError, guarded
+from .job import MAX_LINE_BYTES, TrainingSpec, message_line, train
 
 
 def _tell(message):
@@ -42,11 +43,22 @@ def _stop_with_parent():
     threading.Thread(target=wait_for_end_of_stdin, daemon=True).start()
 
 
-def main():
-    """The child: read the spec from stdin's first line, train, exit as a command does."""
-    spec = TrainingSpec.from_line(sys.stdin.readline())
+def _run():
+    """Read the job from stdin's first line (checked: a malformed one is one line), follow the
+    parent, train."""
+    try:
+        line = sys.stdin.readline(MAX_LINE_BYTES + 1)
+    except UnicodeDecodeError as error:
+        raise MocapError(f"training job: not UTF-8 text ({error.reason})") from None
+    spec = TrainingSpec.from_line(line)
     _stop_with_parent()
-    return guarded(train, spec, _tell)
+    train(spec, _tell)
+
+
+def main():
+    """The child: read the job, train, exit as a command does (one line for every error the
+    job or its files can cause)."""
+    return guarded(_run)
 
 
 if __name__ == "__main__":
