@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import quat
+from .. import limits, quat
 from ..errors import CalibrationError
 from ..mounts import Mount, Mounts
 from .routine import ROUTINE, calibration_poses, pose_gravity, pose_times, routine_duration
@@ -29,6 +29,22 @@ RESIDUAL_WARN_DEG = 10.0
 #: residual it has in its own, and the own residual exceeds :data:`SWAP_MIN_DEG`.
 SWAP_RATIO = 0.5
 SWAP_MIN_DEG = 5.0
+#: Longest recording :func:`calibrate` reads, s (the routine takes 17 s; ten minutes leaves time
+#: to spare before and after it, and to perform it again and again).
+MAX_RECORDING_S = 600.0
+#: Longest gap in a recording's times, s: a longer one lost frames (or a clock jumped), so the
+#: phases' lengths and timing would be wrong.
+MAX_GAP_S = 1.0
+#: The still phases are matched to the poses by trying every choice in time order when there
+#: are at most this many (8 phases for the 4 poses: about 1.6 s); beyond (a recording of the
+#: routine performed again and again, one with long stillness around it), the choices come from
+#: one pass over the phases (:func:`_chained_choices`), which found the same choices on
+#: recordings of 8 and 12 phases.
+MAX_CHOICES = 70
+#: Of one performance of the routine, a pose follows the previous one within this, s.
+MAX_POSE_GAP_S = 60.0
+#: The best choices of that pass, re-ranked by the whole cost (:func:`_assignment_cost`).
+CHAINED_CHOICES = 32
 
 
 def _assignment_cost(phases, gravity, pose_indices, pose_times, fps):
@@ -71,10 +87,75 @@ def match_poses(phases, gravity, poses, pose_times, fps, source="<recording>"):
         raise CalibrationError(f"{source}: {len(phases)} still poses of the routine's "
                                f"{len(poses)}: {', '.join(missing)} missing or too short ({hint})")
     everything = range(len(poses))
-    chosen = min(itertools.combinations(range(len(phases)), len(poses)),
-                 key=lambda subset: _assignment_cost([phases[i] for i in subset], gravity,
-                                                     everything, pose_times, fps))
+    if math.comb(len(phases), len(poses)) <= MAX_CHOICES:
+        choices = itertools.combinations(range(len(phases)), len(poses))
+    else:
+        choices = _chained_choices(phases, gravity, pose_times, fps)
+    chosen = min(choices, key=lambda subset: _assignment_cost([phases[i] for i in subset],
+                                                             gravity, everything, pose_times,
+                                                             fps))
     return [phases[i] for i in chosen]
+
+
+def _chained_choices(phases, gravity, pose_times, fps):
+    """The :data:`CHAINED_CHOICES` most likely choices of P phases in time order for the P poses
+    (``gravity (P, S, 3)``, ``pose_times (P,)`` s), in time linear in the number of phases: a
+    pass over the phases (dynamic programming along the poses) scoring consecutive poses only:
+    per sensor the squared difference (deg^2) between the angle of the two phases' directions and
+    that of the two poses' gravity (a mounting turns both alike), plus the squared difference
+    (s^2) between their gap and the routine's. A pose follows the previous one within
+    :data:`MAX_POSE_GAP_S`; still phases last at least :data:`MIN_STILL_S`, so a pose has a
+    bounded number of predecessors. -> list of index tuples."""
+    directions = np.stack([phase.directions for phase in phases])  # (K, S, 3)
+    middles = np.array([0.5 * (phase.start + phase.stop) / fps for phase in phases])
+    expected = angles_deg(gravity[:-1], gravity[1:])  # (P - 1, S)
+    gaps = np.diff(np.asarray(pose_times, dtype=np.float64))
+    reach = int((np.arange(len(phases))
+                 - np.searchsorted(middles, middles - MAX_POSE_GAP_S)).max())
+    best = np.zeros(len(phases))
+    links = []
+    for pose in range(len(gravity) - 1):
+        cost = np.full(len(phases), np.inf)
+        previous = np.full(len(phases), -1)
+        for offset in range(1, reach + 1):
+            before = np.arange(len(phases) - offset)
+            after = before + offset
+            gap = middles[after] - middles[before]
+            total = best[before] + ((angles_deg(directions[before], directions[after])
+                                     - expected[pose]) ** 2).sum(axis=1) \
+                + (gap - gaps[pose]) ** 2
+            total[gap > MAX_POSE_GAP_S] = np.inf
+            better = total < cost[after]
+            cost[after[better]] = total[better]
+            previous[after[better]] = before[better]
+        links.append(previous)
+        best = cost
+    choices = []
+    for last in np.argsort(best, kind="stable")[:CHAINED_CHOICES]:
+        if not np.isfinite(best[last]):
+            break
+        chain = [int(last)]
+        for previous in reversed(links):
+            chain.append(int(previous[chain[-1]]))
+        choices.append(tuple(reversed(chain)))
+    return choices
+
+
+def recording_rate(times, source="<recording>"):
+    """The frame rate (Hz) of a recording's frame ``times (n,)`` s (the median step's):
+    :class:`CalibrationError` naming ``source`` for fewer than 2 frames and for a gap longer than
+    :data:`MAX_GAP_S` (frames lost or the clock jumped: the poses' lengths and timing would be
+    wrong), the gap named with its time."""
+    times = np.asarray(times, dtype=np.float64)
+    steps = np.diff(times)
+    if len(steps) == 0 or not np.median(steps) > 0:
+        raise CalibrationError(f"{source}: needs at least 2 frames with increasing times")
+    if steps.max() > MAX_GAP_S:
+        at = int(np.argmax(steps))
+        raise CalibrationError(f"{source}: a gap of {steps[at]:.4g} s in the times (from "
+                               f"{times[at]:.6g} s to {times[at + 1]:.6g} s): frames are missing "
+                               f"(at most {MAX_GAP_S:g} s); record the routine again")
+    return 1.0 / float(np.median(steps))
 
 
 def fit_mounting(bone_directions, sensor_directions):
@@ -170,8 +251,16 @@ def calibrate(frames, fps, layout, skeleton, routine=ROUTINE, source="<recording
     ``skeleton``: the model's (the bone frames the mountings are expressed in); ``serials``:
     optional ``{sensor: remote serial}`` kept in the mounts. Returns a
     :class:`CalibrationResult`; raises :class:`CalibrationError` naming ``source`` when the
-    recording has no usable still phases (too short, never still, a pose missing).
+    recording has no usable still phases (too short, never still, a pose missing) or is longer
+    than :data:`MAX_RECORDING_S`. Time linear in the recording's length.
     """
+    problem = limits.fps_problem(fps)
+    if problem:
+        raise CalibrationError(f"{source}: frame rate {problem}")
+    if len(frames) / fps > MAX_RECORDING_S:
+        raise CalibrationError(f"{source}: {len(frames) / fps:.0f} s is longer than the "
+                               f"{MAX_RECORDING_S:.0f} s a calibration recording may last: record "
+                               f"the routine ({routine_duration(routine):.0f} s) alone")
     frames = np.asarray(frames, dtype=np.float64)
     if frames.ndim != 2 or frames.shape[1] != layout.n_channels:
         raise CalibrationError(f"{source}: expected frames of {layout.n_channels} channels "

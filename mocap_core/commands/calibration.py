@@ -3,7 +3,6 @@
 
 from pathlib import Path
 
-from ..errors import MocapError
 from .arguments import check_outputs, frame_rate
 
 
@@ -62,20 +61,16 @@ def run_calibration_take(args):
 
 def run_calibrate(args):
     """``calibrate``: print the sensors' mountings and warnings, write the mounts file."""
-    import numpy as np
-
-    from ..calibration.solver import calibrate
+    from ..calibration.solver import calibrate, recording_rate
     from ..modelfile import load_model
     from ..sensorfile import read_sensor_csv
 
     check_outputs([args.output], [args.model, args.recording], args.force)
     package = load_model(args.model)
     recording = read_sensor_csv(args.recording, layout=package.layout)
-    steps = np.diff(recording.times)
-    if len(steps) == 0 or not np.median(steps) > 0:
-        raise MocapError(f"{args.recording}: needs at least 2 frames with increasing times")
-    result = calibrate(recording.frames, 1.0 / float(np.median(steps)), package.layout,
-                       package.skeleton, source=str(args.recording))
+    fps = recording_rate(recording.times, source=str(args.recording))
+    result = calibrate(recording.frames, fps, package.layout, package.skeleton,
+                       source=str(args.recording))
     for line in result.lines():
         print(line)
     result.mounts.save(args.output)
