@@ -41,6 +41,8 @@ def _device_stream(motion_times, force, duration, device, rng):
     values = device.miscalibrated(values) + rng.normal(size=(n, 3)) * np.asarray(device.noise_g)
     values = device.digitize(values)
     kept = rng.random(n) >= device.drop_probability
+    if not kept.any():  # a take shorter than a few packets lost them all: keep its first one
+        kept[0] = True
     return SensorStream(times[kept], values[kept].astype(np.float32))
 
 
@@ -53,7 +55,8 @@ def simulate_streams(motion, layout, seed, devices=None, lowpass_hz=LOWPASS_HZ,
     (about ``rate_hz``, the clock off by ~0.2 %, a random phase, ``jitter_s`` RMS jitter, covering
     0 .. ``motion.duration`` s), band-limited (causal 2nd-order Butterworth at ``bandwidth_hz``),
     given white noise (``noise_g``), clipped at the range and quantized
-    (:meth:`DeviceModel.digitize`); packets are lost with ``drop_probability``. ``devices``: one
+    (:meth:`DeviceModel.digitize`); packets are lost with ``drop_probability`` (but a stream keeps
+at least its first packet: a take of one frame loses no sensor). ``devices``: one
     :class:`DeviceModel` per sensor (None: :meth:`SensorLayout.device_models`); ``lowpass_hz``
     and ``differentiation_fps``: how :func:`specific_force` differentiates. Deterministic in
     ``seed`` (each sensor draws from its own child of ``numpy.random.SeedSequence(seed)``).
