@@ -56,7 +56,7 @@ def simulate_streams(motion, layout, seed, devices=None, lowpass_hz=LOWPASS_HZ,
     0 .. ``motion.duration`` s), band-limited (causal 2nd-order Butterworth at ``bandwidth_hz``),
     given white noise (``noise_g``), clipped at the range and quantized
     (:meth:`DeviceModel.digitize`); packets are lost with ``drop_probability`` (but a stream keeps
-at least its first packet: a take of one frame loses no sensor). ``devices``: one
+    at least its first packet: a take of one frame loses no sensor). ``devices``: one
     :class:`DeviceModel` per sensor (None: :meth:`SensorLayout.device_models`); ``lowpass_hz``
     and ``differentiation_fps``: how :func:`specific_force` differentiates. Deterministic in
     ``seed`` (each sensor draws from its own child of ``numpy.random.SeedSequence(seed)``).
