@@ -1,13 +1,14 @@
 """Checked values of parsed JSON documents: the one place a number, a name or a rotation read
-from a file (layouts, mounts, sensor assignments, bone maps, the metadata of databases and model
-files, training jobs) is checked before it is used.
+from a file (layouts, mounts, sensor assignments, the metadata of databases and model files,
+training jobs) is checked before it is used.
 
 Every checker takes the parsed ``value``, the ``field`` it came from as the message should name
 it (``"m.json: field 'sensors[0].rotation'"``) and the ``error`` class to raise, and returns the
 value converted (a float, an int, a tuple, a str); a bad value raises ``error("<field> <why>")``,
-one line (``field`` ends as the file's messages do: ``"...field 'offset':"`` or ``"...'offset'"``). :func:`~mocap_core.fileio.parse_json` already refuses integers too long to convert
-(``limits.MAX_INTEGER_DIGITS``), so every number here converts to a float without overflowing.
-Numpy is needed by :func:`rotation` only.
+one line (``field`` ends as the file's messages do: ``"...field 'offset':"`` or
+``"...'offset'"``). :func:`~mocap_core.fileio.parse_json` already refuses integers too long to
+convert (``limits.MAX_INTEGER_DIGITS``), so every number here converts to a float without
+overflowing. Numpy is needed by :func:`rotation` only.
 """
 
 import math

@@ -120,6 +120,9 @@ class Estimator(Parameterized):
         model.check_params()
         model._set_context(context)
         model._load_arrays(arrays)
+        searched = getattr(cls, "searched", None)
+        if searched and len(getattr(model, searched + "_")) == 0:
+            raise ArrayError(searched, "has no rows: the model holds no training frames")
         model._restore()
         return model
 

@@ -82,6 +82,9 @@ class TrainingSpec:
         unknown, a value of the wrong kind or out of range, nesting too deep."""
         if len(line) > MAX_LINE_BYTES:
             raise MocapError(f"{SOURCE}: a line of more than {MAX_LINE_BYTES // 2 ** 20} MiB")
+        if not line.strip():
+            raise MocapError(f"{SOURCE}: an empty line (expected one JSON object with the "
+                             f"fields {', '.join(FIELDS)})")
         document = parse_json(line, SOURCE, MocapError)
         if not isinstance(document, dict):
             raise MocapError(f"{SOURCE}: must be a JSON object with the fields "
