@@ -34,7 +34,7 @@ from .errors import DatabaseError, MocapError
 from .parallel import map_in_order
 from .progress import progress_for
 from .quat import angle_between
-from .sensorfile import read_sensor_csv
+from .sensorfile import largest_gap, read_sensor_csv
 from .sensing.layout import SensorLayout
 from .sensing.catalogue import (DEFAULT_TRAINING_SIMULATION, TRAINING_SIMULATIONS,
                                  simulation_named)
@@ -238,6 +238,22 @@ def simulate_take(path, motion, layout, seed, fps=60.0, simulation=None):
         raise DatabaseError(f"{path}: {error}") from error
 
 
+def _check_recording_times(csv_path, times):
+    """DatabaseError naming ``csv_path`` for a recording whose rate (its median step's) is no
+    frame rate (``limits.fps_problem``) or that has a gap over ``limits.MAX_GAP_S``: its
+    readings would be interpolated across the missing frames."""
+    if len(times) < 2:
+        return
+    problem = limits.fps_problem(1.0 / float(np.median(np.diff(times))))
+    if problem:
+        raise DatabaseError(f"{csv_path}: the recording's frame rate {problem}")
+    at, gap = largest_gap(times)
+    if gap > limits.MAX_GAP_S:
+        raise DatabaseError(f"{csv_path}: a gap of {gap:.4g} s in the times (from "
+                            f"{times[at]:.6g} s to {times[at + 1]:.6g} s): frames are missing "
+                            f"(at most {limits.MAX_GAP_S:g} s)")
+
+
 def _recorded_frames(path, csv_path, resampled, layout, strike_joint):
     """Sensor frames of the recording ``csv_path`` aligned to the mocap ``resampled`` by the fist
     strike and resampled (linearly) to its frame times -> ((n, 3S) float32 g, offset frames).
@@ -256,6 +272,7 @@ def _recorded_frames(path, csv_path, resampled, layout, strike_joint):
     if problem:
         raise DatabaseError(f"{csv_path}: {stop - start:g} s of recording at {fps:g} Hz: "
                             f"{problem}")
+    _check_recording_times(csv_path, record.times)
     grid = start + np.arange(int(np.floor((stop - start) * fps + 1e-9)) + 1) / fps
     on_grid = _interpolate(record.times, record.frames, grid)
     positions, _ = resampled.forward_kinematics()

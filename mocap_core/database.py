@@ -29,6 +29,8 @@ from .terminal import printable
 FORMAT = "mocap-database"
 VERSION = 1
 UNIT_TOLERANCE = 1e-3
+#: Most readings of one take (the most outliers it can have replaced).
+MAX_READINGS = limits.MAX_FRAMES * 3 * 256
 #: What a database file is called in error messages.
 NOUN = "database file"
 
@@ -262,7 +264,8 @@ def _check_metadata(path, metadata, n_takes):
         fail("takes", f"one object for each of the {n_takes} takes")
     for i, take in enumerate(takes):
         jsonfields.integer(take.get("outliers_replaced", 0), f"{path}: damaged database: meta "
-                           f"field 'metadata.takes[{i}].outliers_replaced'", DatabaseError, 0)
+                           f"field 'metadata.takes[{i}].outliers_replaced'", DatabaseError, 0,
+                           MAX_READINGS)
     sources = metadata.get("sources", [])
     if not isinstance(sources, list) or not all(isinstance(s, str) for s in sources):
         fail("sources", "a list of file names")

@@ -31,6 +31,14 @@ MAX_READING_G = 1000.0
 #: Largest magnitude of a sensor mounting offset, m.
 MAX_SENSOR_OFFSET_M = 10.0
 
+#: Longest time an option may give, s (a duration, an interval, a timeout, a half-life): 1e6 s
+#: is 11.6 days (Python's sleeps and waits overflow near 1e308).
+MAX_DURATION_S = 1e6
+
+#: Longest step between two frames of a sensor recording, s: a longer one lost frames (or the
+#: clock jumped); calibrate and build-db refuse it, synthesize warns.
+MAX_GAP_S = 1.0
+
 #: Largest random seed (what numpy and scikit-learn accept): seeds are 0 to 2**32 - 1.
 MAX_SEED = 2 ** 32 - 1
 

@@ -45,6 +45,17 @@ class SensorRecording:
         return len(self.times)
 
 
+def largest_gap(times):
+    """``(i, step s)``: the longest step between consecutive frame ``times (n,)`` s, from frame i
+    to i + 1 (``(0, 0.0)`` for fewer than 2 frames). Recordings are checked against
+    ``limits.MAX_GAP_S``: a longer gap lost frames (or its clock jumped)."""
+    steps = np.diff(np.asarray(times, dtype=np.float64))
+    if len(steps) == 0:
+        return 0, 0.0
+    i = int(np.argmax(steps))
+    return i, float(steps[i])
+
+
 def header_fields(sensor_names):
     """The CSV header fields: ``["time", "<s>_x", "<s>_y", "<s>_z", ...]``."""
     return ["time"] + [f"{name}_{axis}" for name in sensor_names for axis in AXES]

@@ -14,6 +14,7 @@ import numpy as np
 from .. import limits, quat
 from ..errors import CalibrationError
 from ..mounts import Mount, Mounts
+from ..sensorfile import largest_gap
 from .routine import ROUTINE, calibration_poses, pose_gravity, pose_times, routine_duration
 from .still_phases import (MIN_STILL_S, NO_READING_G, angles_deg, find_still_phases,
                            merge_phases, sensor_magnitudes)
@@ -32,9 +33,6 @@ SWAP_MIN_DEG = 5.0
 #: Longest recording :func:`calibrate` reads, s (the routine takes 17 s; ten minutes leaves time
 #: to spare before and after it, and to perform it again and again).
 MAX_RECORDING_S = 600.0
-#: Longest gap in a recording's times, s: a longer one lost frames (or a clock jumped), so the
-#: phases' lengths and timing would be wrong.
-MAX_GAP_S = 1.0
 #: The still phases are matched to the poses by trying every choice in time order when there
 #: are at most this many (8 phases for the 4 poses: about 1.6 s); beyond (a recording of the
 #: routine performed again and again, one with long stillness around it), the choices come from
@@ -144,18 +142,17 @@ def _chained_choices(phases, gravity, pose_times, fps):
 def recording_rate(times, source="<recording>"):
     """The frame rate (Hz) of a recording's frame ``times (n,)`` s (the median step's):
     :class:`CalibrationError` naming ``source`` for fewer than 2 frames and for a gap longer than
-    :data:`MAX_GAP_S` (frames lost or the clock jumped: the poses' lengths and timing would be
+    ``limits.MAX_GAP_S`` (frames lost or the clock jumped: the poses' lengths and timing would be
     wrong), the gap named with its time."""
     times = np.asarray(times, dtype=np.float64)
-    steps = np.diff(times)
-    if len(steps) == 0 or not np.median(steps) > 0:
+    if len(times) < 2:
         raise CalibrationError(f"{source}: needs at least 2 frames with increasing times")
-    if steps.max() > MAX_GAP_S:
-        at = int(np.argmax(steps))
-        raise CalibrationError(f"{source}: a gap of {steps[at]:.4g} s in the times (from "
+    at, gap = largest_gap(times)
+    if gap > limits.MAX_GAP_S:
+        raise CalibrationError(f"{source}: a gap of {gap:.4g} s in the times (from "
                                f"{times[at]:.6g} s to {times[at + 1]:.6g} s): frames are missing "
-                               f"(at most {MAX_GAP_S:g} s); record the routine again")
-    return 1.0 / float(np.median(steps))
+                               f"(at most {limits.MAX_GAP_S:g} s); record the routine again")
+    return 1.0 / float(np.median(np.diff(times)))
 
 
 def fit_mounting(bone_directions, sensor_directions):

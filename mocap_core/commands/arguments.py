@@ -68,18 +68,22 @@ def _number(text):
 
 
 def positive_float(text):
-    """argparse type: a finite number > 0."""
+    """argparse type: a number > 0 of at most ``limits.MAX_DURATION_S`` (every such option is a
+    time in seconds: a duration, an interval, a half-life)."""
     value = _number(text)
-    if not value > 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a positive number: {text!r}")
+    if not 0 < value <= limits.MAX_DURATION_S:
+        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, at most "
+                                         f"{limits.MAX_DURATION_S:g}: {text!r}")
     return value
 
 
 def non_negative_float(text):
-    """argparse type: a finite number >= 0."""
+    """argparse type: a number >= 0 of at most ``limits.MAX_DURATION_S`` (seconds, as
+    :func:`positive_float`)."""
     value = _number(text)
-    if not 0.0 <= value < float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a non-negative number: {text!r}")
+    if not 0.0 <= value <= limits.MAX_DURATION_S:
+        raise argparse.ArgumentTypeError(f"must be a non-negative number of seconds, at most "
+                                         f"{limits.MAX_DURATION_S:g}: {text!r}")
     return value
 
 

@@ -72,8 +72,8 @@ class TrainingSpec:
             return str(self.inputs[0])
 
     def to_line(self):
-        """The spec as the JSON line the parent writes on the child's stdin."""
-        return json.dumps(asdict(self)) + "\n"
+        """The spec as the JSON line the parent writes on the child's stdin (paths as text)."""
+        return json.dumps(asdict(self), default=os.fspath) + "\n"
 
     @classmethod
     def from_line(cls, line):
