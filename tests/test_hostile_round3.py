@@ -380,3 +380,51 @@ def test_a_model_with_an_empty_training_set(tmp_path, small_files, kind):
                  ["evaluate", model, "--test", TEST_TAKE, "--seeds", "1"]):
         refused(*argv, fragments=("field 'model/x_train': has no rows: the model holds no "
                                   "training frames",))
+
+
+# ---- gaps in a recording's times, times beyond what a program can wait -----------------------
+
+def _with_gap(small_files, path, gap, at=30):
+    recording = read_sensor_csv(small_files["csv"])
+    times = recording.times.copy()
+    times[at:] += gap
+    from mocap_core.sensorfile import write_sensor_csv
+
+    write_sensor_csv(path, times, recording.frames, recording.sensor_names)
+    return path
+
+
+@pytest.mark.parametrize("gap", [5.0, 1000.0])
+def test_a_recording_beside_a_take_with_a_gap_is_refused(tmp_path, small_files, gap):
+    """Its readings would be interpolated across the missing frames."""
+    take = tmp_path / "take.bvh"
+    take.write_bytes(small_files["bvh"].read_bytes())
+    _with_gap(small_files, tmp_path / "take.csv", gap)
+    refused("build-db", take, "-o", tmp_path / "x.npz", "--no-progress",
+            fragments=("take.csv: a gap of", "frames are missing"))
+
+
+def test_a_recording_beside_a_take_at_a_hundredth_of_a_hertz_is_refused(tmp_path, small_files):
+    take = tmp_path / "take.bvh"
+    take.write_bytes(small_files["bvh"].read_bytes())
+    recording = read_sensor_csv(small_files["csv"])
+    from mocap_core.sensorfile import write_sensor_csv
+
+    write_sensor_csv(tmp_path / "take.csv", recording.times * 6000.0, recording.frames,
+                     recording.sensor_names)
+    refused("build-db", take, "-o", tmp_path / "x.npz", "--no-progress",
+            fragments=("take.csv: the recording's frame rate 0.0099998 Hz is outside 1 to",))
+
+
+def test_synthesize_warns_of_a_gap(tmp_path, small_files):
+    sensors = _with_gap(small_files, tmp_path / "gap.csv", 1e9)
+    result = mocap("synthesize", small_files["mean"], sensors, "-o", tmp_path / "x.bvh")
+    assert_succeeded(result)
+    lines = result.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("warning: ") and "a gap of 1e+09 s" in lines[0]
+
+
+@pytest.mark.parametrize("option", ["--interval", "--seconds"])
+def test_times_beyond_what_a_program_can_wait_are_refused(small_files, option):
+    refused("devices", "monitor", "--replay", small_files["csv"], option, "1e308",
+            fragments=(f"argument {option}", "at most 1e+06"))
