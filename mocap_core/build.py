@@ -34,7 +34,7 @@ from .errors import DatabaseError, MocapError
 from .parallel import map_in_order
 from .progress import progress_for
 from .quat import angle_between
-from .sensorfile import largest_gap, read_sensor_csv
+from .sensorfile import gap_problem, read_sensor_csv
 from .sensing.layout import SensorLayout
 from .sensing.catalogue import (DEFAULT_TRAINING_SIMULATION, TRAINING_SIMULATIONS,
                                  simulation_named)
@@ -247,11 +247,9 @@ def _check_recording_times(csv_path, times):
     problem = limits.fps_problem(1.0 / float(np.median(np.diff(times))))
     if problem:
         raise DatabaseError(f"{csv_path}: the recording's frame rate {problem}")
-    at, gap = largest_gap(times)
-    if gap > limits.MAX_GAP_S:
-        raise DatabaseError(f"{csv_path}: a gap of {gap:.4g} s in the times (from "
-                            f"{times[at]:.6g} s to {times[at + 1]:.6g} s): frames are missing "
-                            f"(at most {limits.MAX_GAP_S:g} s)")
+    problem = gap_problem(times)
+    if problem:
+        raise DatabaseError(f"{csv_path}: {problem}")
 
 
 def _recorded_frames(path, csv_path, resampled, layout, strike_joint):

@@ -45,15 +45,17 @@ class SensorRecording:
         return len(self.times)
 
 
-def largest_gap(times):
-    """``(i, step s)``: the longest step between consecutive frame ``times (n,)`` s, from frame i
-    to i + 1 (``(0, 0.0)`` for fewer than 2 frames). Recordings are checked against
-    ``limits.MAX_GAP_S``: a longer gap lost frames (or its clock jumped)."""
-    steps = np.diff(np.asarray(times, dtype=np.float64))
-    if len(steps) == 0:
-        return 0, 0.0
+def gap_problem(times):
+    """Why the frame ``times (n,)`` s of a recording have a gap, or None: ``"a gap of 5 s in the
+    times (from 0.5 s to 5.5 s): frames are missing (at most 1 s)"`` for a step longer than
+    ``limits.MAX_GAP_S`` (frames were lost, or the clock jumped)."""
+    times = np.asarray(times, dtype=np.float64)
+    steps = np.diff(times)
+    if len(steps) == 0 or not steps.max() > limits.MAX_GAP_S:
+        return None
     i = int(np.argmax(steps))
-    return i, float(steps[i])
+    return (f"a gap of {steps[i]:.4g} s in the times (from {times[i]:.6g} s to "
+            f"{times[i + 1]:.6g} s): frames are missing (at most {limits.MAX_GAP_S:g} s)")
 
 
 def header_fields(sensor_names):

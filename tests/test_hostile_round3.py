@@ -59,6 +59,22 @@ def _record_with_assignment(assignment, out):
     return ["devices", "record", "--assignment", assignment, "-o", out, "--wait", "0"]
 
 
+def _refused_in_mounts_and_assignment(tmp_path, small_files, raw, mount_key, entry_key,
+                                      mounts_fragment, assignment_fragment):
+    """The raw JSON ``raw`` at ``mount_key`` of a mounts file's first sensor (``synthesize
+    --mounts``) and at ``entry_key`` of an assignment's first mount (``devices record
+    --assignment``): each refused in one line holding its fragment."""
+    mounts = tmp_path / "mounts.json"
+    mounts.write_text(_json_with(_mounts_document(), ["sensors", 0, *mount_key], raw))
+    refused(*_synthesize_with_mounts(small_files, mounts, tmp_path / "x.bvh"),
+            fragments=(mounts_fragment,))
+    assignment = tmp_path / "assignment.json"
+    assignment.write_text(_json_with(_assignment_document(), ["sensors", 0, "mount", *entry_key],
+                                     raw))
+    refused(*_record_with_assignment(assignment, tmp_path / "t.csv"),
+            fragments=(assignment_fragment,))
+
+
 # ---- numbers in JSON -------------------------------------------------------------------------
 
 @pytest.mark.parametrize("digits", [LONG_INTEGER, LONGER_INTEGER, "-" + LONG_INTEGER])
@@ -70,29 +86,19 @@ def test_integers_of_thousands_of_digits_in_every_json_file(tmp_path, small_file
                  ["build-db", small_files["bvh"], "-o", tmp_path / "x.npz", "--no-progress"]):
         refused(*argv, "--layout", layout,
                 fragments=("layout.json: not valid JSON: an integer of",))
-    mounts = tmp_path / "mounts.json"
-    mounts.write_text(_json_with(_mounts_document(), ["sensors", 0, "rotation", 0], digits))
-    refused(*_synthesize_with_mounts(small_files, mounts, tmp_path / "x.bvh"),
-            fragments=("mounts.json: not valid JSON: an integer of",))
-    assignment = tmp_path / "assignment.json"
-    assignment.write_text(_json_with(_assignment_document(),
-                                     ["sensors", 0, "mount", "rotation", 0], digits))
-    refused(*_record_with_assignment(assignment, tmp_path / "t.csv"),
-            fragments=("assignment.json: not valid JSON: an integer of",))
+    _refused_in_mounts_and_assignment(
+        tmp_path, small_files, digits, ["rotation", 0], ["rotation", 0],
+        "mounts.json: not valid JSON: an integer of",
+        "assignment.json: not valid JSON: an integer of")
 
 
 @pytest.mark.parametrize("raw", ["1e400", "NaN", "-Infinity", '"1"', "true", "[]"])
 def test_numbers_that_are_not_finite_numbers_in_mounts_and_assignments(tmp_path, small_files,
                                                                        raw):
-    mounts = tmp_path / "mounts.json"
-    mounts.write_text(_json_with(_mounts_document(), ["sensors", 0, "residual_deg"], raw))
-    refused(*_synthesize_with_mounts(small_files, mounts, tmp_path / "x.bvh"),
-            fragments=("mounts.json: field 'sensors[0].residual_deg'",))
-    assignment = tmp_path / "assignment.json"
-    assignment.write_text(_json_with(_assignment_document(),
-                                     ["sensors", 0, "mount", "rotation", 1], raw))
-    refused(*_record_with_assignment(assignment, tmp_path / "t.csv"),
-            fragments=("assignment.json: field 'sensors[0].mount.rotation'", "finite numbers"))
+    _refused_in_mounts_and_assignment(
+        tmp_path, small_files, raw, ["residual_deg"], ["rotation", 1],
+        "mounts.json: field 'sensors[0].residual_deg'",
+        "assignment.json: field 'sensors[0].mount.rotation' must be 4 finite numbers")
 
 
 def test_a_residual_beyond_180_degrees_is_refused(tmp_path, small_files):

@@ -14,7 +14,7 @@ import numpy as np
 from .. import limits, quat
 from ..errors import CalibrationError
 from ..mounts import Mount, Mounts
-from ..sensorfile import largest_gap
+from ..sensorfile import gap_problem
 from .routine import ROUTINE, calibration_poses, pose_gravity, pose_times, routine_duration
 from .still_phases import (MIN_STILL_S, NO_READING_G, angles_deg, find_still_phases,
                            merge_phases, sensor_magnitudes)
@@ -147,11 +147,9 @@ def recording_rate(times, source="<recording>"):
     times = np.asarray(times, dtype=np.float64)
     if len(times) < 2:
         raise CalibrationError(f"{source}: needs at least 2 frames with increasing times")
-    at, gap = largest_gap(times)
-    if gap > limits.MAX_GAP_S:
-        raise CalibrationError(f"{source}: a gap of {gap:.4g} s in the times (from "
-                               f"{times[at]:.6g} s to {times[at + 1]:.6g} s): frames are missing "
-                               f"(at most {limits.MAX_GAP_S:g} s); record the routine again")
+    problem = gap_problem(times)
+    if problem:
+        raise CalibrationError(f"{source}: {problem}; record the routine again")
     return 1.0 / float(np.median(np.diff(times)))
 
 

@@ -223,7 +223,7 @@ def _synthesis_input(args):
     """``(package, frames (n, C) float32 g, fps, take name)`` of the ``synthesize`` input."""
     from ..database import load_database
     from ..modelfile import load_model
-    from ..sensorfile import largest_gap, read_sensor_csv
+    from ..sensorfile import gap_problem, read_sensor_csv
 
     if args.sensors.suffix.lower() == ".npz":
         database = load_database(args.sensors)
@@ -236,11 +236,10 @@ def _synthesis_input(args):
     recording = read_sensor_csv(args.sensors, layout=package.layout)
     steps = np.diff(recording.times)
     fps = 1.0 / float(np.median(steps)) if len(steps) else package.fps
-    at, gap = largest_gap(recording.times)
-    if gap > limits.MAX_GAP_S:
-        print(f"warning: {args.sensors}: a gap of {gap:.4g} s in the times (from "
-              f"{recording.times[at]:.6g} s): frames are missing; the frames around it are "
-              "synthesized as if they followed each other", file=sys.stderr)
+    problem = gap_problem(recording.times)
+    if problem:
+        print(f"warning: {args.sensors}: {problem}; the frames around it are synthesized as if "
+              "they followed each other", file=sys.stderr)
     return package, recording.frames, fps, args.sensors.stem
 
 
