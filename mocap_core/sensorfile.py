@@ -312,7 +312,7 @@ class SensorCSVWriter:
             self._file.write(text)
         except OSError as error:
             self._fail(error)
-        self._bytes += len(text)  # ASCII: one byte a character
+        self._bytes += len(text.encode("utf-8"))  # the header's names may be any UTF-8
 
     def flush_if_due(self):
         """:meth:`flush` if ``flush_interval`` s have passed since the last sync."""
