@@ -434,3 +434,30 @@ def test_synthesize_warns_of_a_gap(tmp_path, small_files):
 def test_times_beyond_what_a_program_can_wait_are_refused(small_files, option):
     refused("devices", "monitor", "--replay", small_files["csv"], option, "1e308",
             fragments=(f"argument {option}", "at most 1e+06"))
+
+
+def test_a_full_disk_cuts_a_new_take_back_to_its_last_synced_row(tmp_path, monkeypatch):
+    """Non-ASCII sensor names too: the cut is at the bytes synced, not at a character count."""
+    from mocap_core.errors import SensorFileError
+    from mocap_core.sensorfile import SensorCSVWriter
+
+    path = tmp_path / "take.csv"
+    writer = SensorCSVWriter(path, ["épaule", "genou"], flush_interval=1e9)
+    for i in range(5):
+        writer.write(i / 60.0, np.full(6, 0.5, dtype=np.float32))
+    writer.flush()
+    synced = path.read_bytes()
+    for i in range(5, 9):
+        writer.write(i / 60.0, np.full(6, 0.25, dtype=np.float32))
+
+    def full(*_args):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", full)
+    with pytest.raises(SensorFileError, match="No space left on device; the take is saved up "
+                                              r"to there, 5 frames \(0.07 s\)"):
+        writer.flush()
+    assert path.read_bytes() == synced and read_sensor_csv(path).n_frames == 5
+    writer.write(1.0, np.zeros(6))  # after the failure: nothing happens
+    writer.close()
+    assert path.read_bytes() == synced
