@@ -461,3 +461,25 @@ def test_a_full_disk_cuts_a_new_take_back_to_its_last_synced_row(tmp_path, monke
     writer.write(1.0, np.zeros(6))  # after the failure: nothing happens
     writer.close()
     assert path.read_bytes() == synced
+
+
+@pytest.mark.parametrize("text, address", [
+    ("127.0.0.1", "tcp://127.0.0.1:8786"), ("tcp://host.example.com:9000",
+                                             "tcp://host.example.com:9000"),
+    ("TLS://[::1]:8786", "tls://[::1]:8786"), ("localhost:8786", "tcp://localhost:8786"),
+])
+def test_scheduler_addresses_are_written_in_full(text, address):
+    from mocap_core.parallel import scheduler_address
+
+    assert scheduler_address(text) == address
+
+
+@pytest.mark.parametrize("text", ["a" * 100_000, "tcp://" + "9" * 5000, "\x1b[31m", "ws://",
+                                  "tcp://0.0.0.0:0", "ucx://127.0.0.1:1", "tcp://[zz]:1"])
+def test_scheduler_addresses_that_do_not_parse(text):
+    from mocap_core.errors import MocapError
+    from mocap_core.parallel import scheduler_address
+
+    with pytest.raises(MocapError, match="not a scheduler address") as raised:
+        scheduler_address(text)
+    assert len(str(raised.value)) < 300 and "\x1b" not in str(raised.value)
