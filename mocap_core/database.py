@@ -189,7 +189,11 @@ def _meta_field(path, meta, key, kind):
     value = meta[key]
     field = f"{path}: damaged database: meta field '{key}'"
     if kind == "fps":
-        return jsonfields.number(value, field, DatabaseError, limits.MIN_FPS, limits.MAX_FPS, "Hz")
+        fps = jsonfields.number(value, field, DatabaseError)
+        problem = limits.fps_problem(fps)
+        if problem:
+            raise DatabaseError(f"{field}: {problem}")
+        return fps
     if kind == "seed":
         return jsonfields.integer(value, field, DatabaseError, 0, limits.MAX_SEED)
     valid = {"names": lambda: isinstance(value, list) and all(isinstance(v, str) for v in value),
@@ -263,9 +267,9 @@ def _check_metadata(path, metadata, n_takes):
     if takes and len(takes) != n_takes:
         fail("takes", f"one object for each of the {n_takes} takes")
     for i, take in enumerate(takes):
-        jsonfields.integer(take.get("outliers_replaced", 0), f"{path}: damaged database: meta "
-                           f"field 'metadata.takes[{i}].outliers_replaced'", DatabaseError, 0,
-                           MAX_READINGS)
+        count = take.get("outliers_replaced", 0)
+        if not isinstance(count, int) or isinstance(count, bool) or not 0 <= count <= MAX_READINGS:
+            fail(f"takes[{i}].outliers_replaced", "a count")
     sources = metadata.get("sources", [])
     if not isinstance(sources, list) or not all(isinstance(s, str) for s in sources):
         fail("sources", "a list of file names")

@@ -71,9 +71,10 @@ def rotation(value, field, error):
     """``value`` as a unit quaternion, a tuple of 4 floats wxyz: a JSON list of 4 finite
     numbers, not all 0, scaled to unit length (huge or tiny components, ``[1e308, ...]`` or
     ``[5e-324, 0, 0, 0]``, are scaled first: see :func:`~mocap_core.quat.as_unit`)."""
-    if not isinstance(value, list) or len(value) != 4 or not all(map(is_number, value)) \
-            or not any(value):
+    if not isinstance(value, list) or len(value) != 4 or not all(map(is_number, value)):
         raise error(f"{field} must be 4 finite numbers wxyz, not all 0 (got {shown(value)})")
+    if not any(value):
+        raise error(f"{field} is a zero quaternion, not a rotation")
     from . import quat  # numpy: only for rotations (this module imports without it)
 
     return tuple(quat.as_unit([float(v) for v in value]).tolist())

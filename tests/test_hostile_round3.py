@@ -125,12 +125,16 @@ def test_mount_rotations_of_huge_or_tiny_components_normalize(tmp_path, small_fi
     assert abs(sum(v * v for v in mount.rotation) - 1.0) < 1e-12
 
 
-@pytest.mark.parametrize("rotation", ["[0, 0, 0, 0]", "[-0.0, 0, 0, -0.0]", "[1, 0, 0]"])
-def test_mount_rotations_that_are_no_rotation(tmp_path, small_files, rotation):
+@pytest.mark.parametrize("rotation, fragment", [
+    ("[0, 0, 0, 0]", "is a zero quaternion, not a rotation"),
+    ("[-0.0, 0, 0, -0.0]", "is a zero quaternion, not a rotation"),
+    ("[1, 0, 0]", "must be 4 finite numbers wxyz, not all 0"),
+])
+def test_mount_rotations_that_are_no_rotation(tmp_path, small_files, rotation, fragment):
     mounts = tmp_path / "mounts.json"
     mounts.write_text(_json_with(_mounts_document(), ["sensors", 0, "rotation"], rotation))
     refused(*_synthesize_with_mounts(small_files, mounts, tmp_path / "x.bvh"),
-            fragments=("'sensors[0].rotation' must be 4 finite numbers wxyz, not all 0",))
+            fragments=(f"'sensors[0].rotation' {fragment}",))
 
 
 def test_a_layout_of_20000_sensors_is_refused_at_once(tmp_path, small_files):
