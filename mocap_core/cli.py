@@ -7,8 +7,12 @@ and what :func:`~.errors.guarded` reports (a :class:`~.errors.MocapError`, an :c
 """
 
 import argparse
+import contextlib
+import signal
+import sys
+import threading
 
-from .errors import ERROR_PREFIX, USER_ERROR_STATUS, guarded
+from .errors import ERROR_PREFIX, INTERRUPTED_STATUS, USER_ERROR_STATUS, guarded
 from .terminal import printable
 
 #: The program name shown in help texts.
@@ -41,7 +45,29 @@ def build_parser():
 
 
 def main(argv=None):
-    """Run one command; returns the process exit status."""
-    parser = build_parser()
+    """Run one command; returns the process exit status. Ctrl+C while the commands' modules are
+    imported (the first second) is held until they are, then ends the run as Ctrl+C during a
+    command does (``interrupted``, exit status 130): an interrupted import of numpy or scipy
+    would otherwise be a traceback, or an ImportError naming the wrong cause."""
+    with _interrupts_held() as interrupted:
+        parser = build_parser()
+    if interrupted:
+        print("interrupted", file=sys.stderr)
+        return INTERRUPTED_STATUS
     args = parser.parse_args(argv)
     return guarded(args.func, args)
+
+
+@contextlib.contextmanager
+def _interrupts_held():
+    """Hold SIGINT during the block (on the main thread; elsewhere nothing is held) -> a list
+    that holds ``True`` after the block if one arrived."""
+    arrived = []
+    if threading.current_thread() is not threading.main_thread():
+        yield arrived
+        return
+    previous = signal.signal(signal.SIGINT, lambda *_: arrived.append(True))
+    try:
+        yield arrived
+    finally:
+        signal.signal(signal.SIGINT, previous)

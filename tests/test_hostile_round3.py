@@ -487,3 +487,25 @@ def test_scheduler_addresses_that_do_not_parse(text):
     with pytest.raises(MocapError, match="not a scheduler address") as raised:
         scheduler_address(text)
     assert len(str(raised.value)) < 300 and "\x1b" not in str(raised.value)
+
+
+# ---- Ctrl+C while the commands' modules are imported -------------------------------------------
+
+def test_ctrl_c_while_the_commands_are_imported_is_interrupted(monkeypatch, capsys, small_files):
+    """The signal arrives during the imports (numpy's among them): held, then the run ends as
+    an interrupted command does, not with a traceback from inside an import."""
+    import signal
+
+    from mocap_core import cli
+
+    real = cli.build_parser
+
+    def interrupted_while_importing():
+        os.kill(os.getpid(), signal.SIGINT)
+        return real()
+
+    monkeypatch.setattr(cli, "build_parser", interrupted_while_importing)
+    assert cli.main(["info", str(small_files["database"])]) == 130
+    captured = capsys.readouterr()
+    assert captured.err == "interrupted\n" and captured.out == ""
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
