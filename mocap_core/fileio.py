@@ -92,19 +92,18 @@ def write_text(path, text):
         handle.write(text)
 
 
-def read_text(path, error, what, max_bytes=None):
-    """The UTF-8 text of the file ``path``, at most ``max_bytes`` bytes (default
-    ``limits.MAX_TEXT_BYTES``).
+def read_text(path, error, what, max_bytes=limits.MAX_JSON_BYTES):
+    """The UTF-8 text of the file ``path`` (a JSON file: a layout, mounts, a bone map), at most
+    ``max_bytes`` bytes.
 
     ``error``: the exception class raised, ``"<path>: cannot read <what>: <reason>"``, when the
     file cannot be opened, is not a regular file (a folder, a device such as /dev/zero, a pipe
     that would block), is larger or is not UTF-8.
     """
-    max_bytes = limits.MAX_TEXT_BYTES if max_bytes is None else max_bytes
+    problem = not_a_regular_file(path)
+    if problem:
+        raise error(f"{path}: cannot read {what}: {problem}")
     try:
-        problem = not_a_regular_file(path)
-        if problem:
-            raise error(f"{path}: cannot read {what}: {problem}")
         with open(path, encoding="utf-8") as handle:
             text = handle.read(max_bytes + 1)
     except (OSError, UnicodeDecodeError) as exc:

@@ -17,6 +17,10 @@ MAX_FPS = 10_000.0
 #: about 4.7 hours of a sensor CSV at 60 Hz.
 MAX_TEXT_BYTES = 2 ** 28
 
+#: Bytes of a JSON file read whole (layout, mounts, assignment, bone map): 16 MiB, a thousand
+#: times a real one; parsing a larger one could take gigabytes of memory.
+MAX_JSON_BYTES = 2 ** 24
+
 #: Joints of a skeleton.
 MAX_JOINTS = 4096
 
