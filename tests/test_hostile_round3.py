@@ -147,6 +147,16 @@ def test_a_layout_of_20000_sensors_is_refused_at_once(tmp_path, small_files):
             fragments=("field 'sensors': 20000 sensors, more than 256",), timeout=60)
 
 
+def test_a_json_file_of_17_mib_is_refused_before_it_is_parsed(tmp_path, small_files):
+    """8.9 million numbers would take gigabytes once parsed."""
+    big = tmp_path / "big.json"
+    big.write_text("[" + "0," * (17 * 2 ** 19) + "0]")
+    refused("simulate", small_files["bvh"], "-o", tmp_path / "x.csv", "--layout", big,
+            fragments=("big.json: cannot read the layout: more than 16 MiB",))
+    refused(*_synthesize_with_mounts(small_files, big, tmp_path / "x.bvh"),
+            fragments=("big.json: cannot read the sensor mounts: more than 16 MiB",))
+
+
 @pytest.mark.parametrize("seed, fragment", [
     (10 ** 30, "meta field 'seed' must be an integer 0 to 4294967295"),
     (-1, "meta field 'seed' must be an integer 0 to 4294967295"),
