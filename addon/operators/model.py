@@ -64,7 +64,7 @@ def panel_training_job(context, output_path):
     fields = getattr(model.train_params, model.method)
     return TrainingJob(absolute(model.train_input), model.method,
                        panel_params(model.method, fields), absolute(output_path),
-                       seed=model.seed)
+                       seed=model.seed, replace=True)  # the file the panel names, as before
 
 
 def user_data_folder():
@@ -89,7 +89,7 @@ def default_training_job(context):
     takes, writing :func:`default_model_path`."""
     model = settings(context).model
     return TrainingJob(default_takes(), DEFAULT_METHOD, {}, default_model_path(model),
-                       seed=model.seed)
+                       seed=model.seed, replace=True)  # the default model file, as before
 
 
 def start_training(context, output_path):
