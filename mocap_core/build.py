@@ -41,7 +41,7 @@ from .errors import DatabaseError, MocapError
 from .parallel import map_in_order
 from .progress import progress_for
 from .quat import angle_between
-from .sensorfile import read_sensor_csv
+from .sensorfile import gap_problem, read_sensor_csv
 from .sensing.layout import SensorLayout
 from .sensing.catalogue import (DEFAULT_TRAINING_SIMULATION, TRAINING_SIMULATIONS,
                                  simulation_named)
@@ -269,6 +269,20 @@ def simulate_take(path, motion, layout, seed, fps=60.0, simulation=None):
         raise DatabaseError(f"{path}: {error}") from error
 
 
+def _check_recording_times(csv_path, times):
+    """DatabaseError naming ``csv_path`` for a recording whose rate (its median step's) is no
+    frame rate (``limits.fps_problem``) or that has a gap over ``limits.MAX_GAP_S``: its
+    readings would be interpolated across the missing frames."""
+    if len(times) < 2:
+        return
+    problem = limits.fps_problem(1.0 / float(np.median(np.diff(times))))
+    if problem:
+        raise DatabaseError(f"{csv_path}: the recording's frame rate {problem}")
+    problem = gap_problem(times)
+    if problem:
+        raise DatabaseError(f"{csv_path}: {problem}")
+
+
 def _recorded_frames(path, csv_path, resampled, layout, strike_joint):
     """Sensor frames of the recording ``csv_path`` aligned to the mocap ``resampled`` by the fist
     strike and resampled (linearly) to its frame times -> ((n, 3S) float32 g, offset frames).
@@ -278,12 +292,16 @@ def _recorded_frames(path, csv_path, resampled, layout, strike_joint):
     if strike_joint not in resampled.skeleton.names:
         raise DatabaseError(f"{path}: strike joint {strike_joint!r} not in the skeleton")
     record = read_sensor_csv(csv_path, layout=layout)
+    if record.n_frames == 0:
+        raise DatabaseError(f"{csv_path}: no frames: the recording beside {path} holds no "
+                            "readings (remove it to simulate the take)")
     fps = resampled.fps
     start, stop = float(record.times[0]), float(record.times[-1])
     problem = limits.frames_problem(np.floor((stop - start) * fps + 1e-9) + 1)
     if problem:
         raise DatabaseError(f"{csv_path}: {stop - start:g} s of recording at {fps:g} Hz: "
                             f"{problem}")
+    _check_recording_times(csv_path, record.times)
     grid = start + np.arange(int(np.floor((stop - start) * fps + 1e-9)) + 1) / fps
     on_grid = _interpolate(record.times, record.frames, grid)
     positions, _ = resampled.forward_kinematics()

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from .. import limits
 from ..errors import MocapError
+from ..fileio import not_a_regular_file
 
 
 def _integer(text):
@@ -62,8 +63,8 @@ def random_seed(text):
     """argparse type: a random seed, an integer 0 to 2**32 - 1 (what numpy and scikit-learn
     accept)."""
     value = _integer(text)
-    if not 0 <= value < 2 ** 32:
-        raise argparse.ArgumentTypeError(f"a seed must be 0 to {2 ** 32 - 1}: {text!r}")
+    if not 0 <= value <= limits.MAX_SEED:
+        raise argparse.ArgumentTypeError(f"a seed must be 0 to {limits.MAX_SEED}: {text!r}")
     return value
 
 
@@ -75,18 +76,22 @@ def _number(text):
 
 
 def positive_float(text):
-    """argparse type: a finite number > 0."""
+    """argparse type: a number > 0 of at most ``limits.MAX_DURATION_S`` (every such option is a
+    time in seconds: a duration, an interval, a half-life)."""
     value = _number(text)
-    if not value > 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a positive number: {text!r}")
+    if not 0 < value <= limits.MAX_DURATION_S:
+        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, at most "
+                                         f"{limits.MAX_DURATION_S:g}: {text!r}")
     return value
 
 
 def non_negative_float(text):
-    """argparse type: a finite number >= 0."""
+    """argparse type: a number >= 0 of at most ``limits.MAX_DURATION_S`` (seconds, as
+    :func:`positive_float`)."""
     value = _number(text)
-    if not 0.0 <= value < float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a non-negative number: {text!r}")
+    if not 0.0 <= value <= limits.MAX_DURATION_S:
+        raise argparse.ArgumentTypeError(f"must be a non-negative number of seconds, at most "
+                                         f"{limits.MAX_DURATION_S:g}: {text!r}")
     return value
 
 
@@ -115,19 +120,21 @@ def joint_list(text):
     return names
 
 
-def refuse_overwrite(path, force):
-    """MocapError if ``path`` exists and ``force`` is not set (never lose the user's data)."""
+def refuse_overwrite(path, force, overwrite="--force"):
+    """MocapError if ``path`` exists and ``force`` is not set (never lose the user's data);
+    ``overwrite``: what the message tells to give to overwrite it."""
     if os.path.lexists(path) and not force:
-        raise MocapError(f"{path}: already exists (use --force to overwrite it)")
+        raise MocapError(f"{path}: already exists (use {overwrite} to overwrite it)")
 
 
-def check_outputs(outputs, inputs=(), force=False):
+def check_outputs(outputs, inputs=(), force=False, overwrite="--force"):
     """Refuse, before any work is done, output files that would lose data or fail at the end.
 
     ``outputs``/``inputs``: paths (None entries are options not given; input folders are
     allowed). MocapError naming the file for an output that is one of the inputs (even with
-    ``force``), two outputs naming one file, an output that is a folder or whose folder does not
-    exist or is not writable, and an existing output without ``force``.
+    ``force``), two outputs naming one file, an output that is a folder, a device or a pipe (it
+    would be replaced by a file) or whose folder does not exist or is not writable, and an
+    existing output without ``force`` (``overwrite``: the option the message names).
     """
     outputs = [Path(path) for path in outputs if path is not None]
     inputs = [Path(path) for path in inputs if path is not None]
@@ -139,14 +146,15 @@ def check_outputs(outputs, inputs=(), force=False):
         for other in outputs[:index]:
             if _same_file(path, other):
                 raise MocapError(f"{path}: named for two outputs ({other} too)")
-        if path.is_dir():
-            raise MocapError(f"{path}: is a folder, not a file")
+        problem = not_a_regular_file(path)
+        if problem:
+            raise MocapError(f"{path}: {problem}")
         folder = path.parent
         if not folder.is_dir():
             raise MocapError(f"{path}: folder {folder} does not exist")
         if not os.access(folder, os.W_OK | os.X_OK):
             raise MocapError(f"{path}: cannot write: folder {folder} is not writable")
-        refuse_overwrite(path, force)
+        refuse_overwrite(path, force, overwrite)
 
 
 def _same_file(a, b):

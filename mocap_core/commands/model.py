@@ -151,15 +151,13 @@ def training_params(method, args):
         if option is None:
             raise MocapError(f"train: --{flag} does not apply to --method {method}")
         params[option.name] = None if option.param.none_label and value == 0 else value
-    declared = METHODS[method].model.params
-    if "random_state" in declared:
+    if "random_state" in METHODS[method].model.params:
         params["random_state"] = args.seed
     flags = {option.name: option.flag for option in METHODS[method].options()}
-    for name, value in params.items():
-        try:
-            declared[name].validate(name, value)
-        except ParamError as error:
-            raise MocapError(f"train: --{flags.get(name, 'seed')}: {error}") from None
+    try:
+        METHODS[method].check_params(params)
+    except ParamError as error:
+        raise MocapError(f"train: --{flags.get(error.name, 'seed')}: {error}") from None
     return params
 
 
@@ -269,7 +267,7 @@ def _synthesis_input(args):
     """``(package, frames (n, C) float32 g, fps, take name)`` of the ``synthesize`` input."""
     from ..database import load_database
     from ..modelfile import load_model
-    from ..sensorfile import read_sensor_csv
+    from ..sensorfile import gap_problem, read_sensor_csv
 
     if args.sensors.suffix.lower() == ".npz":
         database = load_database(args.sensors)
@@ -282,6 +280,10 @@ def _synthesis_input(args):
     recording = read_sensor_csv(args.sensors, layout=package.layout)
     steps = np.diff(recording.times)
     fps = 1.0 / float(np.median(steps)) if len(steps) else package.fps
+    problem = gap_problem(recording.times)
+    if problem:
+        print(f"warning: {args.sensors}: {problem}; the frames around it are synthesized as if "
+              "they followed each other", file=sys.stderr)
     return package, recording.frames, fps, args.sensors.stem
 
 
