@@ -1,20 +1,23 @@
 """Baking: a whole take synthesized straight into an action on a rig, keyed on whole scene
 frames.
 
-:class:`BakeRun` is what the Bake operator polls: the take's synthesis runs in a child process
-(the core's :class:`~mocap_core.host_synthesis.TakeSynthesis`), so Blender keeps drawing and Esc
-can stop it; when it is done the poses are retargeted in one vectorized pass, resampled to whole
-scene frames (:func:`~mocap_core.retarget.resample_keys`) and keyed through :mod:`.keying`'s
-fast path. :func:`bake_sensor_file` and :func:`bake_motion` do the same at once, for the
-headless batch script and the benchmark. A sensor file's readings are turned into the model's
-mounting first (``apply_mounts``), with the mounts its caller chose (the take's own, beside it,
-by default).
+The take is solved as a whole by the core's ``synthesize_take``: offline by default (looking
+ahead over the take), or exactly as Live gives it (``causal``), the root's travel, height and
+heading with it (``in_place``: over the origin). :class:`BakeRun` is what the Bake operator
+polls: the take's synthesis runs in a child process (the core's
+:class:`~mocap_core.host_synthesis.TakeSynthesis`), so Blender keeps drawing and Esc can stop
+it; when it is done the poses and root positions are retargeted in one vectorized pass,
+resampled to whole scene frames (:func:`~mocap_core.retarget.resample_keys`) and keyed through
+:mod:`.keying`'s fast path. :func:`bake_sensor_file` and :func:`bake_motion` do the same at
+once, for the headless batch script and the benchmark. A sensor file's readings are turned into
+the model's mounting first (``apply_mounts``), with the mounts its caller chose (the take's own,
+beside it, by default).
 """
 
 import numpy as np
 
 from ..mocap_core import (BoneMap, Retargeter, TakeSynthesis, apply_mounts, read_sensor_csv,
-                          resample_keys, solve_whole_take)
+                          resample_keys, synthesize_take)
 from . import keying
 from .rig import retargeter_for, rig_rest
 
@@ -37,19 +40,20 @@ def key_synthesized(obj, retargeter, keys, action_name, active=True):
 
 
 def bake_frames(obj, package, retargeter, times, frames, action_name, start_frame, scene_fps,
-                progress=None, poses=None, active=True, root_positions=None, causal=False,
-                in_place=False):
-    """Solve the take ``frames (n, C)`` g at ``times (n,)`` s (the core's
-    ``solve_whole_take``: ``causal``, ``in_place``, ``progress(fraction)``) and key it onto
-    ``obj`` on whole scene frames from ``start_frame``; ``poses`` (and ``root_positions``):
-    the take's poses ``(n, 4K)`` (and root positions ``(n, 3)`` m) when already solved, e.g. by
-    another process. Returns the new action."""
+                progress=None, track=None, active=True, causal=False, in_place=False):
+    """Solve the take ``frames (n, C)`` g at ``times (n,)`` s (the core's ``synthesize_take``:
+    offline, or as Live with ``causal``; the root over the origin with ``in_place``;
+    ``progress(fraction)``) and key it onto ``obj`` on whole scene frames from
+    ``start_frame``; ``track``: the take's :class:`~mocap_core.root_motion.RootTrack` when
+    already solved, e.g. by another process. Returns the new action."""
     times = np.asarray(times, dtype=np.float64)
     if len(times) == 0:
         raise ValueError("the take has no frames")
-    if poses is None:
-        poses, root_positions = solve_whole_take(package, frames, in_place, causal, progress)
-    keys = take_keys(retargeter, times, poses, root_positions, start_frame, scene_fps)
+    if track is None:
+        track = synthesize_take(package, np.asarray(frames, dtype=np.float32),
+                                in_place=in_place, causal=causal, progress=progress)
+    keys = take_keys(retargeter, times, track.poses, track.root_positions, start_frame,
+                     scene_fps)
     return key_synthesized(obj, retargeter, keys, action_name, active)
 
 
@@ -64,14 +68,14 @@ def read_take_frames(csv_path, package, mounts=None):
 
 
 def bake_sensor_file(obj, package, bone_map, csv_path, action_name, start_frame, scene_fps,
-                     progress=None, mounts=None, poses=None, active=True, root_positions=None,
-                     causal=False, in_place=False):
+                     progress=None, mounts=None, track=None, active=True, causal=False,
+                     in_place=False):
     """Read the sensor CSV ``csv_path`` (:func:`read_take_frames`) and bake it onto ``obj``
     (see :func:`bake_frames`). Returns the new action."""
     times, frames = read_take_frames(csv_path, package, mounts)
     retargeter = retargeter_for(obj, package, bone_map)
     return bake_frames(obj, package, retargeter, times, frames, action_name, start_frame,
-                       scene_fps, progress, poses, active, root_positions, causal, in_place)
+                       scene_fps, progress, track, active, causal, in_place)
 
 
 def bake_motion(obj, motion, action_name, start_frame, scene_fps, active=False):

@@ -202,7 +202,8 @@ class MocapRigSettings(bpy.types.PropertyGroup):
         name="In Place", default=False,
         description="Keep the armature over its origin (its height, heading and planted feet "
                     "still move, as in a treadmill clip); off: it travels through the scene as "
-                    "the performer does. For Live, Record and Bake")
+                    "the performer does. Read when Live starts (Back to Origin while live) and "
+                    "when a Bake starts")
 
 
 class MocapLiveSettings(bpy.types.PropertyGroup):

@@ -10,8 +10,9 @@ The public API (what scripts and the Blender add-on use; everything else is inte
   :func:`simulate_readings`, :func:`simulation_named` (the simulations: ``ideal``,
   ``randomized``, ``other``; :data:`TRAINING_SIMULATIONS`, :class:`Ranges` of ``randomized``),
   :func:`read_sensor_csv`, :func:`write_sensor_csv`, :class:`ReplaySource`;
-- calibration and mounts: :func:`routine_motion`, :func:`calibrate`, :func:`apply_mounts`,
-  :func:`take_mounts`;
+- calibration and mounts: :func:`routine_motion`, :func:`calibrate` (at most
+  :data:`MAX_RECORDING_S` of recording; :func:`default_skeleton`: the routine's performer),
+  :func:`apply_mounts`, :func:`take_mounts`;
 - databases: :class:`Database`, :func:`build_database` (:data:`DEFAULT_COPIES`),
   :func:`load_database`, :func:`read_take`, :func:`default_takes` and :func:`cmu_index` (the
   embedded CMU takes);
@@ -19,6 +20,9 @@ The public API (what scripts and the Blender add-on use; everything else is inte
   :func:`create_model`, :func:`method_of`, :func:`fit_package`, :class:`ModelPackage`,
   :func:`save_model`, :func:`load_model`; the neighbour indexes :class:`NeighbourIndex`,
   :class:`ListIndex`;
+- root motion: :class:`RootMotionSynthesizer` (live, frame by frame), :func:`synthesize_take`
+  and :func:`solve_root_motion` (a whole take), :class:`RootTrack`, :class:`MatchedFrames`,
+  :func:`leg_length` (what root positions scale with);
 - evaluation: :func:`load_split`, :data:`SPLITS_PATH`, :func:`split_take_paths`,
   :func:`load_test_takes`, :class:`TestTake` (held-out takes are read through a layout moved
   :data:`PERTURB_OFFSET_M`, turned :data:`PERTURB_ANGLE_DEG`), :func:`simulation_seeds`,
@@ -29,13 +33,15 @@ The public API (what scripts and the Blender add-on use; everything else is inte
 - files and runs: :func:`check_outputs` (an output's guard), :func:`replacing`,
   :func:`write_text`, :func:`read_text`, :func:`parse_json`, :func:`map_in_order` (work over
   takes in processes or a cluster);
-- errors: :class:`MocapError` (every error of bad input is one) and :func:`guarded` (a
-  script's main under the command line's one-line error policy);
+- errors: :class:`MocapError` (every error of bad input is one), :func:`guarded` (a
+  script's main under the command line's one-line error policy), :class:`OneLineParser` (a
+  script's options, their errors one line) and :func:`printable` (text from outside made safe
+  to print);
 - the add-on's shell (none of it needs Blender): retargeting onto a rig (:class:`BoneMap`,
   :class:`RigRest`, :class:`Retargeter`, :func:`armature_bones`, :func:`resample_keys`: keys
   on whole scene frames), the live path (:class:`LiveSession`, :class:`TakeRecorder`,
-  :class:`BackgroundSource`, :class:`LiveStats`, :class:`PoseSynthesis`, :class:`TakeSynthesis`:
-  a take in a child process), the sources and the scan (:class:`WiiSource`,
+  :class:`BackgroundSource`, :class:`LiveStats`, :func:`synthesis_of` (a fresh
+  :class:`RootMotionSynthesizer` per run), :class:`TakeSynthesis`: a take in a child process), the sources and the scan (:class:`WiiSource`,
   :class:`SimulatedSource`, :class:`SensorAssignment`, :class:`RemoteScan`), :class:`Mounting`,
   calibration and training as a host runs them (:class:`CalibrationRun`, :class:`TrainingJob`:
   its progress per take, stage and epoch; :func:`form_params`, :func:`speed_probe` and
@@ -61,6 +67,7 @@ _EXPORTS = {
     "read_sensor_csv": ".sensorfile", "write_sensor_csv": ".sensorfile",
     "ReplaySource": ".devices.sources",
     "routine_motion": ".calibration.routine", "calibrate": ".calibration.solver",
+    "default_skeleton": ".calibration.routine", "MAX_RECORDING_S": ".calibration.solver",
     "apply_mounts": ".mounts", "take_mounts": ".mounts",
     "Database": ".database", "load_database": ".database",
     "build_database": ".build", "read_take": ".build", "DEFAULT_COPIES": ".copies",
@@ -71,6 +78,10 @@ _EXPORTS = {
     "NeighbourIndex": ".methods.neighbours", "ListIndex": ".methods.neighbours",
     "fit_package": ".training.fit",
     "ModelPackage": ".modelfile", "save_model": ".modelfile", "load_model": ".modelfile",
+    "RootMotionSynthesizer": ".root_motion", "synthesize_take": ".root_motion",
+    "solve_root_motion": ".root_motion", "RootTrack": ".root_motion",
+    "MatchedFrames": ".root_motion", "leg_length": ".leg_ik",
+    "solve_take": ".solve", "TakeSolution": ".solve",
     "load_split": ".evaluation.takes", "split_take_paths": ".evaluation.takes",
     "load_test_takes": ".evaluation.takes", "TestTake": ".evaluation.takes",
     "SPLITS_PATH": ".evaluation.takes", "PERTURB_OFFSET_M": ".evaluation.takes",
@@ -86,7 +97,8 @@ _EXPORTS = {
     "replacing": ".fileio", "write_text": ".fileio", "read_text": ".fileio",
     "parse_json": ".fileio",
     "map_in_order": ".parallel",
-    "MocapError": ".errors", "guarded": ".errors",
+    "MocapError": ".errors", "guarded": ".errors", "OneLineParser": ".cli",
+    "printable": ".terminal",
     # the add-on's shell: retargeting, the live path, devices, mounts, calibration and
     # training as a host runs them
     "BoneMap": ".retarget", "BoneMapError": ".retarget", "RigRest": ".retarget",
@@ -94,10 +106,8 @@ _EXPORTS = {
     "resample_keys": ".retarget", "Keys": ".retarget", "LiveSession": ".live.session",
     "LiveEnded": ".live.session", "EndedRun": ".live.session", "LiveStats": ".live.stats",
     "TakeRecorder": ".live.recorder", "RecordedTake": ".live.recorder",
-    "BackgroundSource": ".live.background", "PoseSynthesis": ".host_synthesis",
+    "BackgroundSource": ".live.background",
     "synthesis_of": ".host_synthesis", "TakeSynthesis": ".host_synthesis",
-    "solve_whole_take": ".host_synthesis", "ROOT_MOTION": ".host_synthesis",
-    "OFFLINE_SOLVE": ".host_synthesis",
     "SensorSource": ".devices.sources", "SensorStatus": ".devices.sources",
     "WiiSource": ".devices.sources", "SimulatedSource": ".devices.sources",
     "SensorAssignment": ".devices.assignment", "AssignmentEntry": ".devices.assignment",

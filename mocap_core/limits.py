@@ -17,6 +17,10 @@ MAX_FPS = 10_000.0
 #: about 4.7 hours of a sensor CSV at 60 Hz.
 MAX_TEXT_BYTES = 2 ** 28
 
+#: Bytes of a JSON file read whole (layout, mounts, assignment, bone map): 16 MiB, a thousand
+#: times a real one; parsing a larger one could take gigabytes of memory.
+MAX_JSON_BYTES = 2 ** 24
+
 #: Joints of a skeleton.
 MAX_JOINTS = 4096
 
@@ -33,6 +37,25 @@ MAX_COPIES = 20
 
 #: Largest magnitude of a sensor mounting offset, m.
 MAX_SENSOR_OFFSET_M = 10.0
+
+#: Longest time an option may give, s (a duration, an interval, a timeout, a half-life): 1e6 s
+#: is 11.6 days (Python's sleeps and waits overflow near 1e308).
+MAX_DURATION_S = 1e6
+
+#: Longest step between two frames of a sensor recording, s: a longer one lost frames (or the
+#: clock jumped); calibrate and build-db refuse it, synthesize warns.
+MAX_GAP_S = 1.0
+
+#: Largest random seed (what numpy and scikit-learn accept): seeds are 0 to 2**32 - 1.
+MAX_SEED = 2 ** 32 - 1
+
+#: Longest integer a JSON file may hold, in digits (2**64 has 20): a longer one is refused when
+#: the file is parsed (``fileio.parse_json``), before Python's int-to-str limit (4300 digits)
+#: or a conversion to float (309 digits) could raise.
+MAX_INTEGER_DIGITS = 100
+
+#: Longest name (sensor, bone, serial, method, ...) read from a JSON file, in characters.
+MAX_NAME_CHARS = 256
 
 #: Bytes of one array member of an npz file, once read (2 GiB), and members of one file.
 MAX_ARRAY_BYTES = 2 ** 31

@@ -29,13 +29,15 @@ import numpy as np
 
 from . import quat
 from .errors import MocapError
+from .leg_ik import leg_length
 from .fileio import check_format, parse_json, read_text, write_text
 from .sensing.bones import auto_map, resolve_bone
 
 #: Y-up (core) to Z-up (Blender): +90 degrees about X, wxyz.
 Y_UP_TO_Z_UP = np.array([np.sqrt(0.5), np.sqrt(0.5), 0.0, 0.0])
-#: The joints whose bones make a leg's length (thigh, shin), as the core's CMU names.
-LEG_JOINTS = ("LeftUpLeg", "LeftLeg", "LeftFoot")
+#: The joints whose bones make a rig's leg length (thigh, shin) on each side, as the core's CMU
+#: names.
+LEG_JOINTS = (("LeftUpLeg", "LeftLeg", "LeftFoot"), ("RightUpLeg", "RightLeg", "RightFoot"))
 #: Bones shorter than this are left out of a rig's leg length, in its units.
 MIN_LEG = 1e-6
 #: How far short of a whole frame a take's end may fall and still key it, frames (a sensor
@@ -149,28 +151,28 @@ class RigRest:
             raise BoneMapError(f"the rig has no bone named {name!r}") from None
 
 
-def leg_length(skeleton):
-    """A skeleton's leg length (thigh plus shin, m): the offsets of the joints after the thigh
-    along :data:`LEG_JOINTS` (aliases allowed); 0 if it has no such leg."""
-    joints = [resolve_bone(skeleton.names, name) for name in LEG_JOINTS]
-    if None in joints:
-        return 0.0
-    return float(sum(np.linalg.norm(skeleton.offsets[j]) for j in joints[1:]))
-
-
 def rig_leg_length(rig, bone_map):
-    """The rig's leg length, in its units: from the rest head of the bone ``bone_map`` puts the
-    model's thigh joint on to its shin's and on to its foot's (:data:`LEG_JOINTS`), as the
-    skeleton's is measured between its joints; with the foot not mapped, the thigh's and the
-    shin's bone lengths. 0 if the thigh or the shin is not mapped."""
+    """The rig's leg length, in its units, measured as the model's is
+    (:func:`~mocap_core.leg_ik.leg_length`: the mean over its legs of thigh plus shin): per
+    side of :data:`LEG_JOINTS`, from the rest head of the bone ``bone_map`` puts the model's
+    thigh joint on to its shin's and on to its foot's; with the foot not mapped, the thigh's and
+    the shin's bone lengths. 0 if no side has its thigh and shin mapped."""
+    lengths = [length for side in LEG_JOINTS
+               if (length := _rig_side_length(rig, bone_map, side)) is not None]
+    return float(np.mean(lengths)) if lengths else 0.0
+
+
+def _rig_side_length(rig, bone_map, joints):
+    """One leg's length of :func:`rig_leg_length` (its ``joints``: thigh, shin, foot), or None
+    if its thigh or shin is not mapped."""
     heads = []
-    for name in LEG_JOINTS:
+    for name in joints:
         joint = resolve_bone(list(bone_map.mapping), name)
         bone = None if joint is None else bone_map.mapping[list(bone_map.mapping)[joint]]
         heads.append(rig.index(bone) if bone in rig.bone_names else None)
     thigh, shin, foot = heads
     if thigh is None or shin is None:
-        return 0.0
+        return None
     if foot is None:
         return float(rig.lengths[thigh] + rig.lengths[shin])
     return float(np.linalg.norm(rig.heads[shin] - rig.heads[thigh])

@@ -5,7 +5,7 @@ In Blender (the script's own options come after ``--``)::
     blender -b scene.blend --python-exit-code 1 --python scripts/batch_synthesize.py -- \\
         --model MODEL.npz --sensors TAKE.csv [--sensors TAKE2.csv ...] --armature NAME \\
         --output OUT.blend [--action NAME] [--bone-map MAP.json] [--create-armature] \\
-        [--mounts MOUNTS.json]
+        [--mounts MOUNTS.json] [--causal] [--in-place]
 
 With plain Python and the ``bpy`` module (``--blend IN.blend`` opens the scene; without it the
 default startup scene is used)::
@@ -15,7 +15,11 @@ default startup scene is used)::
 
 Each ``--sensors`` file becomes one action on its own NLA track of the armature, keyed on the
 whole frames of the scene from its start frame at its frame rate (the take resampled: a key
-per scene frame). Action names:
+per scene frame): the mapped bones' rotations and the root bone's location. Each take is solved
+as a whole (the core's ``synthesize_take``): offline by default (``guided``, ``parts``,
+``match``: looking ahead over the take), or, with ``--causal``, exactly as Live gives it; the
+root travels from the origin (``--in-place``: it stays over the origin, its height and heading
+still solved), scaled to the armature's legs. Action names:
 ``--action NAME`` for a single take, ``NAME_<file stem>`` for several; default the file stem.
 Each take's readings are turned into the model's mounting first (``mounts.apply_mounts``): with
 ``--mounts MOUNTS.json`` (from ``calibrate``) for every take, else with each take's own mounts
@@ -33,7 +37,6 @@ empty scene instead of the default one (no cube, camera or light). Errors print 
 safe-replace helper (an existing one survives a failure) and never over one of the inputs.
 """
 
-import argparse
 import os
 import sys
 from pathlib import Path
@@ -48,7 +51,10 @@ def script_arguments(argv):
 
 
 def parse_args(arguments):
-    parser = argparse.ArgumentParser(
+    """The script's options (errors one line, as the command line's: ``OneLineParser``)."""
+    from lowcost_mocap.mocap_core import OneLineParser
+
+    parser = OneLineParser(
         prog="batch_synthesize.py",
         description="Bake sensor takes onto an armature with a trained model and save a .blend.")
     parser.add_argument("--model", required=True, type=Path, help="model file (.npz)")
@@ -72,6 +78,11 @@ def parse_args(arguments):
     parser.add_argument("--captured", type=Path, default=None, metavar="TAKE.bvh",
                         help="also key this captured take on its own skeleton, beside the "
                              "synthesized armature, to compare")
+    parser.add_argument("--causal", action="store_true",
+                        help="solve each take as Live does (default: the offline solve)")
+    parser.add_argument("--in-place", action="store_true",
+                        help="keep the root over the origin (its height and heading still "
+                             "solved)")
     parser.add_argument("--jobs", type=int, default=None, metavar="N",
                         help="local processes synthesizing takes at once (default: every core)")
     args = parser.parse_args(arguments)
@@ -157,13 +168,10 @@ def run(args):
                                           take_mounts)
 
     output = args.output.resolve()
-    output.parent.mkdir(parents=True, exist_ok=True)
     check_outputs([output], [args.model, *args.sensors, args.bone_map, args.mounts, args.blend,
                              args.captured], force=True)
     if args.blend is not None:
-        if not args.blend.is_file():
-            raise FileNotFoundError(f"{args.blend}: no such .blend file")
-        bpy.ops.wm.open_mainfile(filepath=str(args.blend.resolve()))
+        open_blend(bpy, args.blend)
     if args.empty_scene:
         bpy.ops.wm.read_homefile(use_empty=True)
     package = load_model(args.model)
@@ -176,11 +184,11 @@ def run(args):
         bone_map = BoneMap.auto_fill(package.joint_names, bones)
     fps = scene.render.fps / scene.render.fps_base
     baked = []
-    poses = synthesized_takes(args)
-    for path, name, take_poses in zip(args.sensors, action_names(args), poses):
+    tracks = synthesized_takes(args)
+    for path, name, track in zip(args.sensors, action_names(args), tracks):
         mounts, mounts_file = take_mounts(path, package.layout, args.mounts)
         action = bake.bake_sensor_file(obj, package, bone_map, path, name, scene.frame_start, fps,
-                                       mounts=mounts, poses=take_poses, active=False)
+                                       mounts=mounts, track=track, active=False)
         first, last = action.frame_range
         scene.frame_end = max(scene.frame_end, int(last + 0.999))
         baked.append((action.name, path, first, last))
@@ -199,13 +207,36 @@ def run(args):
     return baked
 
 
+#: The first bytes of a .blend file: plain, gzip- or zstd-compressed.
+BLEND_MAGIC = (b"BLENDER", b"\x1f\x8b", b"\x28\xb5\x2f\xfd")
+
+
+def open_blend(bpy, path):
+    """Open the .blend file ``path`` in Blender; MocapError (one line) for a missing file or one
+    Blender cannot read (not a .blend, damaged, empty)."""
+    from lowcost_mocap.mocap_core import MocapError, printable
+
+    if not path.is_file():
+        raise MocapError(f"{path}: no such .blend file")
+    with open(path, "rb") as stream:
+        if not stream.read(7).startswith(BLEND_MAGIC):
+            raise MocapError(f"{path}: not a .blend file")
+    try:
+        bpy.ops.wm.open_mainfile(filepath=str(path.resolve()))
+    except RuntimeError as error:
+        reason = next((line for line in str(error).splitlines() if line.strip()), "")
+        raise MocapError(f"{path}: cannot open it as a .blend file "
+                         f"({printable(reason.removeprefix('Error: ').strip())})") from None
+
+
 def synthesized_takes(args):
-    """The poses of every ``--sensors`` take, in order, synthesized by ``--jobs`` processes."""
+    """The :class:`~mocap_core.root_motion.RootTrack` of every ``--sensors`` take, in order,
+    synthesized by ``--jobs`` processes."""
     from lowcost_mocap.mocap_core import map_in_order
 
     chosen = None if args.mounts is None else str(args.mounts)
-    return map_in_order(take_poses, [str(path) for path in args.sensors], jobs=args.jobs,
-                        shared=(str(args.model), chosen),
+    return map_in_order(take_track, [str(path) for path in args.sensors], jobs=args.jobs,
+                        shared=(str(args.model), chosen, args.causal, args.in_place),
                         costs=[file_size(path) for path in args.sensors])
 
 
@@ -215,27 +246,29 @@ def file_size(path):
     return path.stat().st_size if path.is_file() else 0
 
 
-def take_poses(model_and_mounts, csv_path):
-    """Poses ``(n, 4K)`` of one sensor CSV, with the model file and the ``--mounts`` file (or
-    None: the take's own, if any) of ``model_and_mounts``, as the bake synthesizes them (numpy
-    only, no Blender): runs in worker processes too, where it first imports the repository's
-    core."""
+def take_track(shared, csv_path):
+    """The :class:`~mocap_core.root_motion.RootTrack` (poses and root positions) of one sensor
+    CSV, with the model file, the ``--mounts`` file (or None: the take's own, if any),
+    ``--causal`` and ``--in-place`` of ``shared``, as the bake solves it (numpy only, no
+    Blender): runs in worker processes too, where it first imports the repository's core."""
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from repo_package import import_repository_package
 
     import_repository_package()
-    from lowcost_mocap.mocap_core import apply_mounts, load_model, read_sensor_csv, take_mounts
+    from lowcost_mocap.mocap_core import (apply_mounts, load_model, read_sensor_csv,
+                                          synthesize_take, take_mounts)
 
-    model_path, chosen = model_and_mounts
+    model_path, chosen, causal, in_place = shared
     package = load_model(model_path)
     mounts, _ = take_mounts(csv_path, package.layout, chosen)
     frames = read_sensor_csv(csv_path, layout=package.layout).frames
-    return package.model.synthesizer().run(apply_mounts(frames, package.layout, mounts))
+    return synthesize_take(package, apply_mounts(frames, package.layout, mounts),
+                           in_place=in_place, causal=causal)
 
 
 def main(argv=None):
-    args = parse_args(script_arguments(sys.argv if argv is None else argv))
     import_repository_package()
+    args = parse_args(script_arguments(sys.argv if argv is None else argv))
     from lowcost_mocap.mocap_core import MocapError
 
     try:

@@ -169,7 +169,7 @@ def bench_bake(package, frames, obj, bone_map, n_frames):
     keyed)."""
     from lowcost_mocap.addon import bake, keying
     from lowcost_mocap.addon.rig import retargeter_for
-    from lowcost_mocap.mocap_core import PoseSynthesis
+    from lowcost_mocap.mocap_core import synthesize_take
 
     repeated = np.resize(frames, (n_frames, frames.shape[1])).astype(np.float32)
     times = np.arange(n_frames) / 60.0
@@ -178,10 +178,10 @@ def bench_bake(package, frames, obj, bone_map, n_frames):
     action = bake.bake_frames(obj, package, retargeter, times, repeated, "BenchTake", 1, 24.0)
     total = time.perf_counter() - started
     started = time.perf_counter()
-    poses, roots = PoseSynthesis(package).run(repeated)
+    track = synthesize_take(package, repeated)
     synthesis = time.perf_counter() - started
     started = time.perf_counter()
-    keys = bake.take_keys(retargeter, times, poses, roots, 1, 24.0)
+    keys = bake.take_keys(retargeter, times, track.poses, track.root_positions, 1, 24.0)
     bake.key_synthesized(obj, retargeter, keys, "BenchTake2")
     keying_s = time.perf_counter() - started
     return total, synthesis, keying_s, len(keying.action_fcurves(action)) // 4

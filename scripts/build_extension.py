@@ -356,7 +356,8 @@ TRAINING_MODULES = textwrap.dedent('''
 ''')
 #: The smallest networks of the default method for :data:`TRAINING_MODULES` (any method's
 #: parameters it does not have are left out).
-TINY_TRAINING = {"members": 1, "hidden": 4, "epochs": 1, "batch": 32}
+TINY_TRAINING = {"members": 1, "hidden": 4, "epochs": 1, "batch": 32, "ahead_members": 1,
+                 "ahead_epochs": 1}
 
 
 def model_inputs():

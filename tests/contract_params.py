@@ -6,7 +6,8 @@ at its defaults (tests/test_methods.py)."""
 
 #: ``{method: parameters}``: two members keep the stacked networks' shapes of the default
 #: (the simulated copies guided trains on are the database's: ``copies=1`` where they matter).
-SMALL_PARAMS = {"guided": {"members": 2, "hidden": 16, "epochs": 1}}
+SMALL_PARAMS = {"guided": {"members": 2, "hidden": 16, "epochs": 1, "ahead_members": 1,
+                           "ahead_epochs": 1}}
 
 
 def small_params(method):

@@ -19,8 +19,8 @@ from addon_support import cmu_rig, empty_scene, import_addon, small_model_files,
 addon = import_addon()
 from lowcost_mocap.addon import keying, rig, runtime  # noqa: E402
 from lowcost_mocap.addon.operators import bake as bake_operators  # noqa: E402
-from lowcost_mocap.mocap_core import (ROOT_MOTION, BoneMap, load_model, quat,  # noqa: E402
-                                      read_sensor_csv, read_take, simulate_readings)
+from lowcost_mocap.mocap_core import (BoneMap, load_model, quat, read_sensor_csv,  # noqa: E402
+                                      read_take, simulate_readings, synthesize_take)
 
 BAKE = bake_operators.LOWCOST_MOCAP_OT_bake
 TIMER = SimpleNamespace(type='TIMER')
@@ -37,8 +37,9 @@ def registered():
 
 @pytest.fixture
 def baking(registered):
-    """The add-on with the small model, a Mixamo-named rig and the small take to bake."""
-    model_path, csv_path, _ = small_model_files()
+    """The add-on with the small ``match`` model (a matcher: its root moves), a Mixamo-named
+    rig and the small take to bake."""
+    model_path, csv_path, _ = small_model_files("match")
     registered.model.filepath = str(model_path)
     obj = cmu_rig("Hero")
     registered.rig.armature = obj
@@ -71,10 +72,13 @@ def run_bake(timeout=600.0):
     return result, operator
 
 
-def expected_rotations(package, obj, bone_map, frames):
+def expected_keys(package, obj, bone_map, frames, causal=True, in_place=False):
+    """``(retargeter, rotations (n, B, 4), root locations (n, 3), root positions (n, 3) m)`` of
+    the take's frames as the core solves them (``synthesize_take``), one per sensor frame."""
     retargeter = rig.retargeter_for(obj, package, bone_map)
-    poses = package.model.synthesizer().run(frames)
-    return retargeter, quat.make_continuous(retargeter.local_rotations(poses))
+    track = synthesize_take(package, frames, causal=causal, in_place=in_place)
+    return (retargeter, quat.make_continuous(retargeter.local_rotations(track.poses)),
+            retargeter.root_locations(track.root_positions), track.root_positions)
 
 
 def covered_frames(recording, scene_fps=24.0):
@@ -96,14 +100,14 @@ def test_bake_keys_whole_scene_frames_sets_the_range_and_the_active_action(bakin
     assert action[keying.TAKE_PROPERTY]
     recording = read_sensor_csv(baking.csv_path, layout=baking.package.layout)
     bone_map = BoneMap({i.name: i.bone for i in baking.settings.rig.bone_map})
-    retargeter, expected = expected_rotations(baking.package, baking.obj, bone_map,
-                                              recording.frames)
+    retargeter, expected, roots, _ = expected_keys(baking.package, baking.obj, bone_map,
+                                                   recording.frames)
     keyed = {fc.data_path for fc in keying.action_fcurves(action)}
-    root = {keying.bone_path(retargeter.root_bone, "location")} if ROOT_MOTION else set()
+    root = {keying.bone_path(retargeter.root_bone, "location")}
     assert keyed == {keying.rotation_path(name) for name in retargeter.bone_names} | root
-    if ROOT_MOTION:  # the root's location (knn has no matcher: it stays over the origin)
-        frames, locations = keying.read_keys(action, retargeter.root_bone, "location", 3)
-        assert len(frames) == covered_frames(recording) and np.all(np.isfinite(locations))
+    frames, locations = keying.read_keys(action, retargeter.root_bone, "location", 3)
+    assert len(frames) == covered_frames(recording)
+    assert np.allclose(locations[::2], roots[::5], atol=1e-5)  # the root as Live solves it
     n, covered = len(recording.frames), covered_frames(recording)
     for b, name in enumerate(retargeter.bone_names):
         frames, values = keying.read_rotation_keys(action, name)
@@ -112,6 +116,25 @@ def test_bake_keys_whole_scene_frames_sets_the_range_and_the_active_action(bakin
         assert np.all(np.abs(np.sum(values[::2] * expected[::5, b], axis=-1)) > 1 - 1e-5)
     assert (scene.frame_start, scene.frame_end) == (5, 5 + covered - 1) and n > covered
     assert operator.reports[-1][0] == {'INFO'} and "Baked" in operator.reports[-1][1]
+
+
+def test_bake_solves_the_whole_take_offline_by_default_and_the_root_travels(baking):
+    baking.settings.bake.timing = 'TAKE'
+    result, operator = run_bake()
+    assert result == {'FINISHED'} and not operator._run.synthesis.spec.causal
+    recording = read_sensor_csv(baking.csv_path, layout=baking.package.layout)
+    bone_map = BoneMap({i.name: i.bone for i in baking.settings.rig.bone_map})
+    retargeter, offline, roots, positions = expected_keys(baking.package, baking.obj, bone_map,
+                                                          recording.frames, causal=False)
+    _, as_live, _, _ = expected_keys(baking.package, baking.obj, bone_map, recording.frames)
+    action = bpy.data.actions["Baked"]
+    for b, name in enumerate(retargeter.bone_names):
+        _, values = keying.read_rotation_keys(action, name)
+        assert np.all(np.abs(np.sum(values * offline[:, b], axis=-1)) > 1 - 1e-5)
+    assert not np.allclose(np.abs(np.sum(offline * as_live, axis=-1)), 1.0, atol=1e-4)
+    _, locations = keying.read_keys(action, retargeter.root_bone, "location", 3)
+    assert np.allclose(locations, roots, atol=1e-5)
+    assert np.linalg.norm(np.ptp(positions[:, [0, 2]], axis=0)) > 0.05  # it travels, m
 
 
 def test_bake_at_the_takes_rate_sets_the_scene_to_it_and_keys_every_sensor_frame(baking):
@@ -139,23 +162,28 @@ def test_esc_cancels_the_bake_and_keys_nothing(baking):
 
 def test_the_source_panels_simulated_take_is_baked(baking):
     source = baking.settings.source
-    _, _, bvh_path = small_model_files()
+    _, _, bvh_path = small_model_files("match")
     source.kind, source.take, source.bvh_file, source.seed = 'SIMULATED', 'FILE', \
         str(bvh_path), 4
     baking.settings.bake.input = 'SOURCE'
     baking.settings.bake.timing = 'TAKE'
     baking.settings.bake.as_live = True
-    baking.settings.rig.in_place = True  # (the root's: it keeps the poses)
+    baking.settings.rig.in_place = True
     result, operator = run_bake()
     assert result == {'FINISHED'} and operator._run.synthesis.spec.in_place
     motion, _ = read_take(bvh_path)
     frames = simulate_readings(motion, baking.package.layout, seed=4, fps=baking.package.fps)
-    retargeter, expected = expected_rotations(
+    retargeter, expected, roots, positions = expected_keys(
         baking.package, baking.obj, BoneMap({i.name: i.bone for i in
-                                             baking.settings.rig.bone_map}), frames)
-    keys, values = keying.read_rotation_keys(bpy.data.actions["Baked"], retargeter.bone_names[0])
+                                             baking.settings.rig.bone_map}), frames,
+        in_place=True)
+    action = bpy.data.actions["Baked"]
+    keys, values = keying.read_rotation_keys(action, retargeter.bone_names[0])
     assert len(keys) == len(frames)
     assert np.all(np.abs(np.sum(values * expected[:, 0], axis=-1)) > 1 - 1e-5)
+    _, locations = keying.read_keys(action, retargeter.root_bone, "location", 3)
+    assert np.allclose(locations, roots, atol=1e-5)
+    assert np.all(positions[:, [0, 2]] == 0.0)  # in place: over the origin
 
 
 def test_bake_names_a_missing_sensor_file_and_says_what_is_missing(registered):

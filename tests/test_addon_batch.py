@@ -1,5 +1,6 @@
 """The headless batch script end to end, under plain Python with the bpy module: every take
-keyed on whole scene frames, each on its own NLA track."""
+keyed on whole scene frames, each on its own NLA track, with its root's travel (offline, or as
+Live with --causal; over the origin with --in-place)."""
 
 import subprocess
 import sys
@@ -18,7 +19,7 @@ import_addon()
 from lowcost_mocap.addon import keying, rig  # noqa: E402
 from lowcost_mocap.mocap_core import (BoneMap, Mount, Mounts, apply_mounts,  # noqa: E402
                                       load_model, mounts_path, quat, read_bvh, read_sensor_csv,
-                                      turned_about_limbs, write_sensor_csv)
+                                      synthesize_take, turned_about_limbs, write_sensor_csv)
 from lowcost_mocap.mocap_core.retarget import Y_UP_TO_Z_UP  # noqa: E402
 
 SCRIPT = REPO_ROOT / "scripts" / "batch_synthesize.py"
@@ -29,14 +30,23 @@ def run_script(*arguments):
                           capture_output=True, text=True, timeout=300)
 
 
-def expected_rotations(obj, package, bone_map, csv_path, mounts=None):
-    """What the bake must key: the retargeted synthesizer output of the whole take (its
-    readings turned by ``mounts`` first), one row per sensor frame."""
+def expected_rotations(obj, package, bone_map, csv_path, mounts=None, **solve):
+    """What the bake must key: the retargeted whole take as the core solves it
+    (``synthesize_take`` with ``solve``'s ``causal`` and ``in_place``; its readings turned by
+    ``mounts`` first), one row per sensor frame -> ``(retargeter, rotations, n)``."""
+    retargeter, rotations, _, n = expected_keys(obj, package, bone_map, csv_path, mounts, **solve)
+    return retargeter, rotations, n
+
+
+def expected_keys(obj, package, bone_map, csv_path, mounts=None, **solve):
+    """``(retargeter, rotations (n, B, 4), root locations (n, 3), n)`` of
+    :func:`expected_rotations`."""
     recording = read_sensor_csv(csv_path, layout=package.layout)
     retargeter = rig.retargeter_for(obj, package, bone_map)
     frames = apply_mounts(recording.frames, package.layout, mounts)
-    poses = package.model.synthesizer().run(frames)
-    return retargeter, retargeter.local_rotations(poses), len(recording.frames)
+    track = synthesize_take(package, frames, **solve)
+    return (retargeter, retargeter.local_rotations(track.poses),
+            retargeter.root_locations(track.root_positions), len(recording.frames))
 
 
 def on_samples(keyed, expected, rate=60.0):
@@ -49,7 +59,7 @@ def on_samples(keyed, expected, rate=60.0):
 
 
 def test_create_armature_bakes_each_take_and_saves(tmp_path):
-    model_path, csv_path, _ = small_model_files()
+    model_path, csv_path, _ = small_model_files("match")  # a matcher: its root travels
     output = tmp_path / "out.blend"
     result = run_script("--", "--model", model_path, "--sensors", csv_path, "--sensors", csv_path,
                         "--create-armature", "--action", "Walk", "--output", output)  # as blender
@@ -61,7 +71,7 @@ def test_create_armature_bakes_each_take_and_saves(tmp_path):
     assert tracks == ["Walk_take", "Walk_take.001"]
     package = load_model(model_path)
     bone_map = BoneMap({j: j for j in package.joint_names})
-    retargeter, expected, n = expected_rotations(obj, package, bone_map, csv_path)
+    retargeter, expected, roots, n = expected_keys(obj, package, bone_map, csv_path)  # offline
     action = bpy.data.actions["Walk_take"]
     fps = bpy.context.scene.render.fps / bpy.context.scene.render.fps_base
     covered = int(np.floor((n - 1) / 60.0 * fps + 1e-3)) + 1
@@ -70,6 +80,33 @@ def test_create_armature_bakes_each_take_and_saves(tmp_path):
         assert np.array_equal(frames, bpy.context.scene.frame_start + np.arange(covered))
         keyed, sampled = on_samples(values, quat.make_continuous(expected[:, b]))
         assert np.all(np.abs(np.sum(keyed * sampled, axis=-1)) > 1 - 1e-5)
+    _, locations = keying.read_keys(action, retargeter.root_bone, "location", 3)
+    keyed, sampled = on_samples(locations, roots)
+    assert np.allclose(keyed, sampled, atol=1e-5)
+    assert np.ptp(locations, axis=0).max() > 0.05  # the root travels
+
+
+def test_causal_and_in_place_solve_as_live_over_the_origin(tmp_path):
+    model_path, csv_path, _ = small_model_files("match")
+    output = tmp_path / "still.blend"
+    result = run_script("--model", model_path, "--sensors", csv_path, "--create-armature",
+                        "--causal", "--in-place", "--output", output)
+    assert result.returncode == 0, result.stderr
+    bpy.ops.wm.open_mainfile(filepath=str(output))
+    obj, package = bpy.data.objects["MocapSkeleton"], load_model(model_path)
+    bone_map = BoneMap({j: j for j in package.joint_names})
+    retargeter, expected, roots, _ = expected_keys(obj, package, bone_map, csv_path,
+                                                   causal=True, in_place=True)
+    action = bpy.data.actions["take"]
+    _, values = keying.read_rotation_keys(action, retargeter.bone_names[0])
+    keyed, sampled = on_samples(values, quat.make_continuous(expected[:, 0]))
+    assert np.all(np.abs(np.sum(keyed * sampled, axis=-1)) > 1 - 1e-5)
+    _, locations = keying.read_keys(action, retargeter.root_bone, "location", 3)
+    keyed, sampled = on_samples(locations, roots)
+    assert np.allclose(keyed, sampled, atol=1e-5)
+    origin = retargeter.root_locations([0.0, 0.0, 0.0])[0]
+    # the model's own skeleton: its root bone points up, so its x and z are the floor's
+    assert np.allclose(locations[:, [0, 2]], origin[[0, 2]], atol=1e-5)
 
 
 def test_the_captured_take_stands_beside_the_synthesized_one_in_an_empty_scene(tmp_path):

@@ -27,8 +27,8 @@ from lowcost_mocap.addon.operators import live as live_operators  # noqa: E402
 from lowcost_mocap.mocap_core import (load_model, read_sensor_csv, read_take,  # noqa: E402
                                       simulate_readings, write_sensor_csv)
 from lowcost_mocap.mocap_core import (CalibrationRun, Mounting, Mounts,  # noqa: E402
-                                      PoseSynthesis, ReplaySource, mounts_path, routine_motion,
-                                      take_mounts, turned_about_limbs)
+                                      ReplaySource, RootMotionSynthesizer, mounts_path,
+                                      routine_motion, take_mounts, turned_about_limbs)
 
 SERIALS = ("00:1f:32:00:00:01", "00:1f:32:00:00:02", "00:1f:32:00:00:03", "00:1f:32:00:00:04")
 
@@ -335,7 +335,8 @@ def test_a_recorded_take_keeps_raw_readings_and_its_mounts_and_bake_picks_them_u
         assert np.all(np.abs(np.sum(recorded * from_csv, axis=-1)) > 1 - 1e-5)
 
     retargeter = rig.retargeter_for(settings.rig.armature, package, common.bone_map(bpy.context))
-    unmounted = retargeter.local_rotations(PoseSynthesis(package).run(written.frames)[0])
+    live = RootMotionSynthesizer(package).run(written.frames)
+    unmounted = retargeter.local_rotations(live.poses)
     _, from_csv = keying.read_rotation_keys(baked, retargeter.bone_names[3])
     assert not np.allclose(np.abs(np.sum(unmounted[:, 3] * from_csv, axis=-1)), 1.0, atol=1e-3)
 

@@ -115,7 +115,7 @@ def test_the_root_bone_goes_where_the_models_root_goes_scaled_by_the_legs():
     empty_scene()
     from addon_support import cmu_rig, small_model_files
     from lowcost_mocap.mocap_core import load_model
-    from lowcost_mocap.mocap_core.retarget import leg_length
+    from lowcost_mocap.mocap_core import leg_length
 
     package = load_model(small_model_files()[0])
     target = cmu_rig("Big")

@@ -12,19 +12,21 @@ import numpy as np
 import pytest
 
 from live_support import Clock, shortest_takes, small_model_files
-from mocap_core import (OFFLINE_SOLVE, ROOT_MOTION, BackgroundSource, BoneMap, LiveEnded,
-                        LiveSession, LiveStats, Mount, Mounting, Mounts, PoseSynthesis,
-                        ReplaySource, Retargeter, RigRest, TakeSynthesis, apply_mounts,
-                        armature_bones, build_database, core_to_blender, default_takes,
-                        fit_package, load_model, read_sensor_csv, read_take,
-                        simulate_readings, solve_whole_take, synthesis_of, write_sensor_csv)
+from mocap_core import (BackgroundSource, BoneMap, LiveEnded, LiveSession, LiveStats, Mount,
+                        Mounting, Mounts, ReplaySource, Retargeter, RigRest,
+                        RootMotionSynthesizer, TakeSynthesis, apply_mounts, armature_bones,
+                        build_database, core_to_blender, default_takes, fit_package,
+                        load_model, read_sensor_csv, read_take, simulate_readings,
+                        synthesis_of, synthesize_take, write_sensor_csv)
 from mocap_core import quat
+from mocap_core.root_motion import run_reporting
 
 
 @pytest.fixture(scope="module")
 def model_files(tmp_path_factory):
-    """A knn model of the 2 shortest embedded takes and a sensor CSV of the 3rd."""
-    return small_model_files(tmp_path_factory.mktemp("live-model"))
+    """A ``match`` model (a matcher: its root moves) of the 2 shortest embedded takes and a
+    sensor CSV of the 3rd."""
+    return small_model_files(tmp_path_factory.mktemp("live-model"), method="match")
 
 
 class Rig:
@@ -87,85 +89,97 @@ def live(model_files):
     session.stop()
 
 
-def test_a_tick_writes_the_newest_frame_and_counts_the_ones_between(live):
+def test_a_tick_solves_every_frame_for_the_root_and_shows_the_newest(live):
     s = live
     s.session.start()
-    reference = PoseSynthesis(s.package)
+    reference = RootMotionSynthesizer(s.package)
     assert s.session.tick()  # frame 0 at the start
-    expected = s.retargeter.local_rotations(reference.step(s.recording.frames[0])[0])[0]
-    assert np.allclose(s.writers[-1].writes[-1][1], expected, atol=1e-12)
+
+    def shown(frame):
+        rotations = s.retargeter.local_rotations(frame.pose)[0]
+        return rotations, s.retargeter.root_locations(frame.root_position)[0]
+
+    rotations, location = shown(reference.step(s.recording.frames[0]))
+    assert np.allclose(s.writers[-1].writes[-1][1], rotations, atol=1e-12)
+    assert np.allclose(s.writers[-1].writes[-1][2], location, atol=1e-12)
     assert not s.session.tick()  # no new frame: nothing written
-    s.clock.now += 3 / 60.0  # three frames arrive; only the newest is shown
+    s.clock.now += 3 / 60.0  # three frames arrive: 1 and 2 solved unseen, 3 shown
     assert s.session.tick()
-    if reference.moves_root:  # the root's travel: every frame is solved, the newest shown
-        reference.step(s.recording.frames[1]), reference.step(s.recording.frames[2])
-    expected = s.retargeter.local_rotations(reference.step(s.recording.frames[3])[0])[0]
-    assert np.allclose(s.writers[-1].writes[-1][1], expected, atol=1e-12)
+    reference.step(s.recording.frames[1]), reference.step(s.recording.frames[2])
+    rotations, location = shown(reference.step(s.recording.frames[3]))
+    assert np.allclose(s.writers[-1].writes[-1][1], rotations, atol=1e-12)
+    assert np.allclose(s.writers[-1].writes[-1][2], location, atol=1e-12)
     stats = s.session.stats
     assert stats.frames_shown == 2 and stats.frames_skipped == 2 and stats.frames_seen == 4
-    assert stats.frames_stepped == (2 if ROOT_MOTION else 0)
-    assert len(s.writers[-1].writes) == 2
-    assert (s.writers[-1].writes[-1][2] is None) == (not ROOT_MOTION)
+    assert stats.frames_stepped == 2 and len(s.writers[-1].writes) == 2
 
 
-class RootStub:
-    """A synthesis whose root moves (a stand-in for the core's root motion): each step moves
-    the root 1 cm along +x; the poses are the model's."""
-
-    moves_root = True
-
-    def __init__(self, package):
-        self.inner = PoseSynthesis(package)
-        self.steps = 0
-        self.resets = []
-
-    def step(self, c):
-        pose, _ = self.inner.step(c)
-        self.steps += 1
-        return pose, np.array([0.01 * self.steps, 0.9, 0.0])
-
-    def reset(self, heading=0.0):
-        self.steps = 0
-        self.resets.append(heading)
-
-
-def test_with_root_motion_every_frame_is_solved_and_the_root_located(live):
+def test_back_to_origin_starts_the_root_afresh_at_the_origin(live):
     s = live
-    stubs = []
+    s.session.start()
+    s.session.tick()
+    s.clock.now += 30 / 60.0
+    s.session.tick()
+    s.session.back_to_origin()
+    s.clock.now += 1 / 60.0 + 1e-5  # the next frame, solved from no history at the origin
+    assert s.session.tick()
+    fresh = RootMotionSynthesizer(s.package).step(s.recording.frames[31])
+    assert fresh.root_position[0] == fresh.root_position[2] == 0.0
+    expected = s.retargeter.root_locations(fresh.root_position)[0]
+    assert np.allclose(s.writers[-1].writes[-1][2], expected, atol=1e-12)
 
-    def synthesis():
-        stubs.append(RootStub(s.package))
-        return stubs[-1]
 
-    s.writers.append(Writer())
-    session = LiveSession(s.session.source, synthesis, s.rig, lambda obj: (s.retargeter,
-                                                                           s.writers[-1]),
-                          clock=s.clock)
+def test_in_place_keeps_the_live_root_over_the_origin(live):
+    s = live
+    writer = Writer()
+    session = LiveSession(s.session.source, synthesis_of(s.package, in_place=True), s.rig,
+                          lambda obj: (s.retargeter, writer), clock=s.clock)
     session.start()
-    assert session.tick() and stubs[0].steps == 1
-    s.clock.now += 3 / 60.0  # frames 1 and 2 solved unseen, 3 shown
-    assert session.tick() and stubs[0].steps == 4
-    location = s.writers[-1].writes[-1][2]
-    assert np.allclose(location, s.retargeter.root_locations([0.04, 0.9, 0.0])[0])
-    assert session.stats.frames_stepped == 2 and session.stats.frames_skipped == 2
-    session.back_to_origin()
-    assert stubs[0].resets == [0.0] and stubs[0].steps == 0
-    s.clock.now += 1 / 60.0 + 1e-5
-    assert session.tick() and stubs[0].steps == 1
-    assert np.allclose(s.writers[-1].writes[-1][2],
-                       s.retargeter.root_locations([0.01, 0.9, 0.0])[0])
+    for _ in range(5):
+        session.tick()
+        s.clock.now += 7 / 60.0
+    origin = s.retargeter.root_locations([0.0, 0.0, 0.0])[0]
+    assert len(writer.writes) == 5
+    for _, _, location in writer.writes:  # Blender's frame: x and y are the floor's
+        assert np.allclose(location[:2], origin[:2], atol=1e-12)
     session.stop()
 
 
-def test_a_whole_take_as_live_is_the_step_loop(live):
-    poses, roots = solve_whole_take(live.package, live.recording.frames, causal=True)
-    reference = PoseSynthesis(live.package)
-    steps = [reference.step(frame) for frame in live.recording.frames]
-    assert np.allclose(poses, [pose for pose, _ in steps], atol=1e-12)
-    assert (roots is None) == (not ROOT_MOTION)
-    if not (ROOT_MOTION or OFFLINE_SOLVE):  # until they land, every solve is the live one
-        offline, _ = solve_whole_take(live.package, live.recording.frames)
-        assert np.array_equal(offline, poses)
+def test_a_model_without_root_motion_stands_at_its_height_and_skips_unseen_frames(
+        tmp_path_factory):
+    files = small_model_files(tmp_path_factory.mktemp("knn-model"), method="knn")
+    package, clock, writer = load_model(files.model), Clock(), Writer()
+    retargeter = Retargeter(package.skeleton, package.joint_names,
+                            BoneMap.identity(package.joint_names), model_rig(package))
+    source = ReplaySource(str(files.csv), layout=package.layout, realtime=True, clock=clock)
+    session = LiveSession(source, synthesis_of(package), Rig(), lambda obj: (retargeter, writer),
+                          clock=clock)
+    session.start()
+    session.tick()
+    clock.now += 3 / 60.0
+    session.tick()
+    assert session.stats.frames_stepped == 0 and session.stats.frames_skipped == 2
+    standing = RootMotionSynthesizer(package).step(source.latest_frame().values).root_position
+    assert standing[0] == standing[2] == 0.0 and standing[1] > 0.5
+    assert np.allclose(writer.writes[-1][2], retargeter.root_locations(standing)[0])
+    session.stop()
+
+
+def test_a_whole_take_as_live_is_the_step_loop_and_offline_is_not(live):
+    frames = live.recording.frames
+    track = synthesize_take(live.package, frames, causal=True)
+    reference = RootMotionSynthesizer(live.package)
+    steps = [reference.step(frame) for frame in frames]
+    assert np.allclose(track.poses, [step.pose for step in steps], atol=1e-12)
+    assert np.allclose(track.root_positions, [step.root_position for step in steps], atol=1e-12)
+    told = []
+    reported = run_reporting(RootMotionSynthesizer(live.package), frames, told.append, chunk=100)
+    assert np.array_equal(reported.poses, track.poses)  # a run continues its track
+    assert np.array_equal(reported.root_positions, track.root_positions)
+    assert told == [min(k + 100, len(frames)) / len(frames) for k in range(0, len(frames), 100)]
+    offline = synthesize_take(live.package, frames)
+    assert offline.poses.shape == track.poses.shape
+    assert not np.allclose(offline.poses, track.poses, atol=1e-6)  # it looks ahead
 
 
 def test_the_frame_rate_needs_a_window_of_ticks():
@@ -203,11 +217,13 @@ def test_the_take_is_recorded_on_its_own_thread_as_a_whole_take_synthesis_gives_
     written = read_sensor_csv(tmp_path / "take.csv", layout=s.package.layout)
     assert np.allclose(written.frames, s.recording.frames[1:9], atol=1e-6)
     assert np.allclose(written.times, np.arange(8) / 60.0, atol=1e-6)
-    poses, roots = PoseSynthesis(s.package).run(written.frames)  # Bake of the take's CSV
-    expected = s.retargeter.local_rotations(poses)
+    as_live = synthesize_take(s.package, written.frames, causal=True)  # Bake of its CSV, As Live
+    expected = s.retargeter.local_rotations(as_live.poses)
     assert np.all(np.abs(quat.dots(take.rotations, expected)) > 1 - 1e-6)
     assert take.action_name == "LiveTake" and take.start_frame == 10 and take.scene_fps == 60.0
-    assert (take.locations is None) == (roots is None) == (not ROOT_MOTION)
+    assert take.root_bone == s.retargeter.root_bone
+    assert np.allclose(take.locations, s.retargeter.root_locations(as_live.root_positions),
+                       atol=1e-5)
     assert take.bone_names == s.retargeter.bone_names
     assert take.csv_path == tmp_path / "take.csv" and len(take.times) == 8
 
@@ -295,11 +311,12 @@ def test_a_take_synthesized_in_a_child_process_is_the_step_loop(live, model_file
     synthesis.join(600)
     assert synthesis.finished and synthesis.error is None and synthesis.fraction == 1.0
     assert synthesis.process.pid != os.getpid() and synthesis.process.returncode == 0
-    reference = PoseSynthesis(live.package)
-    expected = np.array([reference.step(frame)[0] for frame in live.recording.frames])
-    assert np.allclose(synthesis.poses, expected, atol=1e-12)
+    reference = RootMotionSynthesizer(live.package)
+    steps = [reference.step(frame) for frame in live.recording.frames]
+    assert np.allclose(synthesis.poses, [step.pose for step in steps], atol=1e-12)
+    assert np.allclose(synthesis.root_positions, [step.root_position for step in steps],
+                       atol=1e-12)
     assert np.allclose(synthesis.times, live.recording.times)
-    assert (synthesis.root_positions is None) == (not ROOT_MOTION)
     assert synthesis.n_frames == len(live.recording.frames)
 
 
@@ -316,8 +333,9 @@ def test_a_simulated_take_is_made_in_the_child_with_its_layout_and_mounts(live, 
     motion, _ = read_take(bvh)
     frames = apply_mounts(simulate_readings(motion, package.layout, seed=4, fps=package.fps),
                           package.layout, mounts)
-    expected, _ = PoseSynthesis(package).run(frames)
-    assert np.allclose(synthesis.poses, expected, atol=1e-12)
+    expected = RootMotionSynthesizer(package).run(frames)
+    assert np.allclose(synthesis.poses, expected.poses, atol=1e-12)
+    assert np.allclose(synthesis.root_positions, expected.root_positions, atol=1e-12)
 
 
 def test_a_cancelled_or_failing_take_synthesis_says_so(live, model_files, tmp_path):
@@ -356,7 +374,6 @@ def test_a_looping_replay_plays_again_one_frame_period_after_its_end(model_files
     assert [f.time for f in first] == sorted(f.time for f in first)  # times keep increasing
 
 
-@pytest.mark.skipif(not ROOT_MOTION, reason="the core has no root motion yet (branch root)")
 def test_a_walk_moves_a_rig_twice_the_size_twice_as_far_in_blenders_frame():
     walks = [path for path in default_takes() if path.name.startswith(("07_01", "07_02"))]
     database = build_database(walks, progress=False)
@@ -370,12 +387,12 @@ def test_a_walk_moves_a_rig_twice_the_size_twice_as_far_in_blenders_frame():
     assert retargeter.scale == pytest.approx(2.0) and retargeter.root_bone == skeleton.names[0]
     frames = database.c[database.take_slice(database.take_names.index("07_01"))]
     for causal in (True, False):
-        poses, roots = solve_whole_take(package, frames, causal=causal)
+        roots = synthesize_take(package, frames, causal=causal).root_positions
         locations = retargeter.root_locations(roots)  # rest identity: the armature's frame
         walked = np.linalg.norm(roots[-1, [0, 2]] - roots[0, [0, 2]])
         assert walked > 2.0  # 07_01 walks 3.6 m
         moved = locations[-1] - locations[0]
         assert np.hypot(moved[0], moved[1]) == pytest.approx(2.0 * walked, rel=1e-9)
         assert np.allclose(locations, 2.0 * core_to_blender(roots) - 2.0 * heads[0])  # Z up
-    _, still = solve_whole_take(package, frames, in_place=True)
+    still = synthesize_take(package, frames, in_place=True).root_positions
     assert np.all(still[:, [0, 2]] == 0.0)

@@ -8,7 +8,8 @@ import pytest
 from mocap_core import (BoneMap, BoneMapError, RigRest, Retargeter, Skeleton, armature_bones,
                         core_to_blender, resample_keys)
 from mocap_core import quat
-from mocap_core.retarget import Y_UP_TO_Z_UP, leg_length
+from mocap_core import leg_length
+from mocap_core.retarget import Y_UP_TO_Z_UP
 
 JOINTS = ["Hips", "LowerBack", "Spine", "LeftArm", "LeftForeArm", "LeftUpLeg", "LeftLeg",
           "LeftFoot"]

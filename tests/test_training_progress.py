@@ -21,7 +21,8 @@ from mocap_core.progress import Progress, fit_step, progress_for, reporting_fit
 from mocap_core.training.job import STAGES, TrainingSpec, train
 
 #: guided with the smallest networks that still train two stages of several members.
-TINY_GUIDED = {"members": 2, "hidden": 8, "epochs": 3, "batch": 32}
+TINY_GUIDED = {"members": 2, "hidden": 8, "epochs": 3, "batch": 32, "ahead_members": 1,
+               "ahead_epochs": 2}
 #: guided parameters whose networks train for minutes: a cancel reaches them mid-fit.
 LONG_FIT = {"members": 1, "epochs": 1000}
 
@@ -92,8 +93,13 @@ def test_the_training_tells_each_take_stage_and_epoch(two_takes, tmp_path):
     steps = [tuple(m["step"]) for m in messages if "step" in m]
     assert steps[0] == ("the matcher", 0, 0)
     epochs = [step for step in steps if "epoch" in step[0]]
-    assert len(epochs) == 2 * 2 * 3 and [done for _, done, _ in epochs] == list(range(1, 13))
-    assert epochs[8] == ("network 2 of 2, positions: epoch 3 of 3", 9, 12)
+    total = 2 * 2 * 3 + 1 * 2 * 2  # the causal ensemble's epochs, then the look-ahead one's
+    assert len(epochs) == total and [done for _, done, _ in epochs] == list(range(1, total + 1))
+    assert epochs[8] == ("network 2 of 2, positions: epoch 3 of 3", 9, total)
+    assert epochs[12:] == [(f"look-ahead network 1 of 1, {stage}: epoch {epoch} of 2", done,
+                            total) for done, (stage, epoch) in enumerate(
+                               [(stage, epoch) for stage in ("positions", "rotations")
+                                for epoch in (1, 2)], start=13)]
     assert [m["stage"] for m in messages if "stage" in m] == list(STAGES)
     assert {"takes": [1, 2, two_takes[0].name]} in messages
     assert load_model(tmp_path / "guided.npz").metadata["database_seed"] == 3

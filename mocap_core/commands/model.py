@@ -103,10 +103,13 @@ def _dest(flag):
 def _register_synthesize(subparsers):
     parser = subparsers.add_parser(
         "synthesize", help="synthesize a BVH from sensor frames with a model",
-        description="Run a model's online synthesizer over sensor frames, frame by frame as in "
-        "live use, and write the motion as BVH on the model's skeleton (root at the model's rest "
-        "position, frame rate of the input). SENSORS is a sensor CSV (columns reordered to the "
-        "model's layout) or a database .npz (all its frames, or one take with --take).",
+        description="Solve sensor frames with a model and write the motion as BVH on the "
+        "model's skeleton at the frame rate of the input, with its root motion (from the "
+        "origin, floor at y = 0; the matcher methods guided, parts and match; the others stay "
+        "in place). The take is solved offline as a whole (guided, parts, match: looking "
+        "ahead over the take; the other methods frame by frame), or exactly as Live with "
+        "--causal. SENSORS is a sensor CSV (columns reordered to the model's layout) or a "
+        "database .npz (all its frames as one take, or one take with --take).",
     )
     parser.add_argument("model", type=Path, metavar="MODEL.npz", help="model file")
     parser.add_argument("sensors", type=Path, metavar="SENSORS",
@@ -114,14 +117,21 @@ def _register_synthesize(subparsers):
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="OUT.bvh",
                         help="BVH file to write")
     parser.add_argument("--take", metavar="NAME", help="database input: synthesize this take only")
+    parser.add_argument("--causal", action="store_true",
+                        help="solve as Live does, frame by frame without looking ahead (default: "
+                             "the offline solve of the methods that have one)")
     parser.add_argument("--smoothing", type=non_negative_float, metavar="S",
                         help="half-life in s of the output's causal exponential smoothing "
-                             "(knn, mean, wknn: default 0, none; match, parts: the model's)")
+                             "(knn, mean, wknn: default 0, none; match, parts, guided: the "
+                             "model's); with --causal for guided, parts and match")
     parser.add_argument("--history-weight", type=unit_interval, metavar="W",
                         help="lle/pca: weight of the quadratic history prediction (default 0.3)")
     parser.add_argument("--mounts", type=Path, metavar="MOUNTS.json",
                         help="sensor mounts from calibrate, applied to the readings first "
                         "(default for a CSV: the take's own, TAKE.mounts.json beside it, if any)")
+    parser.add_argument("--in-place", action="store_true",
+                        help="keep the root over the origin (x = z = 0; its height, the turning "
+                             "and the planted feet are still solved): game clips")
     parser.add_argument("--force", action="store_true", help="overwrite OUT.bvh if it exists")
     parser.set_defaults(func=run_synthesize)
 
@@ -141,15 +151,13 @@ def training_params(method, args):
         if option is None:
             raise MocapError(f"train: --{flag} does not apply to --method {method}")
         params[option.name] = None if option.param.none_label and value == 0 else value
-    declared = METHODS[method].model.params
-    if "random_state" in declared:
+    if "random_state" in METHODS[method].model.params:
         params["random_state"] = args.seed
     flags = {option.name: option.flag for option in METHODS[method].options()}
-    for name, value in params.items():
-        try:
-            declared[name].validate(name, value)
-        except ParamError as error:
-            raise MocapError(f"train: --{flags.get(name, 'seed')}: {error}") from None
+    try:
+        METHODS[method].check_params(params)
+    except ParamError as error:
+        raise MocapError(f"train: --{flags.get(error.name, 'seed')}: {error}") from None
     return params
 
 
@@ -189,6 +197,8 @@ def run_synthesize(args):
     """``synthesize``: sensor CSV or database -> synthesized BVH on the model's skeleton."""
     from ..bvh import write_bvh
     from ..mounts import apply_mounts
+    from ..root_motion import synthesize_take
+    from ..solve import solve_kind
 
     check_outputs([args.output], [args.model, args.sensors, args.mounts], args.force)
     package, frames, fps, name = _synthesis_input(args)
@@ -202,13 +212,45 @@ def run_synthesize(args):
               f"{package.fps:g} fps", file=sys.stderr)
     mounts, mounts_file = _synthesis_mounts(args, package)
     frames = apply_mounts(frames, package.layout, mounts)
-    synthesizer = package.model.synthesizer(**_synthesis_options(package.model, args))
-    poses = synthesizer.run(frames)
-    motion = posed_motion(package, poses, fps, name)
+    options = _causal_options(package, args)
+    track = synthesize_take(package, frames, in_place=args.in_place, causal=args.causal,
+                            **options)
+    solve = solve_kind(package.model, args.causal or bool(options))
+    motion = posed_motion(package, track.poses, fps, name, track.root_positions)
     write_bvh(args.output, motion)
     print(f"wrote {args.output}: {motion.n_frames} frames at {fps:g} fps, "
-          f"{len(package.joint_names)} joints synthesized by {package.method} from {args.sensors}"
-          + (f", mounts from {mounts_file}" if mounts_file else ""))
+          f"{len(package.joint_names)} joints synthesized by {package.method} ({solve} solve) "
+          f"from {args.sensors}" + (f", mounts from {mounts_file}" if mounts_file else "")
+          + f"; {root_summary(package, track)}")
+
+
+def root_summary(package, track):
+    """A few words on a :class:`~mocap_core.root_motion.RootTrack`: how far the root went (m,
+    along its path on the ground), or that the method stays in place."""
+    from ..root_motion import root_data_of
+
+    if root_data_of(package) is None:
+        return f"root in place ({package.method} has no root motion)"
+    steps = np.diff(track.root_positions[:, [0, 2]], axis=0)
+    path = float(np.sqrt((steps ** 2).sum(axis=1)).sum())
+    held = float(track.contacts.any(axis=1).mean()) if len(track.contacts) else 0.0
+    where = "in place" if not path else f"travels {path:.2f} m"
+    return f"root {where}, a foot planted in {100 * held:.0f} % of the frames"
+
+
+def _causal_options(package, args):
+    """The causal synthesizer's options of ``synthesize`` (``--smoothing``,
+    ``--history-weight``); MocapError for one on a method's offline solve without
+    ``--causal``."""
+    from ..solve import CAUSAL, solve_kind
+
+    options = _synthesis_options(package.model, args)
+    if options and solve_kind(package.model, args.causal) != CAUSAL:
+        flags = ", ".join("--" + name.replace("_", "-") for name in options)
+        raise MocapError(f"synthesize: {flags} sets the causal synthesizer of {package.method}; "
+                         f"add --causal (the offline solve smooths with its own zero-phase "
+                         f"filter)")
+    return options
 
 
 def _synthesis_mounts(args, package):
@@ -225,7 +267,7 @@ def _synthesis_input(args):
     """``(package, frames (n, C) float32 g, fps, take name)`` of the ``synthesize`` input."""
     from ..database import load_database
     from ..modelfile import load_model
-    from ..sensorfile import read_sensor_csv
+    from ..sensorfile import gap_problem, read_sensor_csv
 
     if args.sensors.suffix.lower() == ".npz":
         database = load_database(args.sensors)
@@ -238,6 +280,10 @@ def _synthesis_input(args):
     recording = read_sensor_csv(args.sensors, layout=package.layout)
     steps = np.diff(recording.times)
     fps = 1.0 / float(np.median(steps)) if len(steps) else package.fps
+    problem = gap_problem(recording.times)
+    if problem:
+        print(f"warning: {args.sensors}: {problem}; the frames around it are synthesized as if "
+              "they followed each other", file=sys.stderr)
     return package, recording.frames, fps, args.sensors.stem
 
 
@@ -260,11 +306,13 @@ def _synthesis_options(model, args):
                           f"method {method_of(model)}")
 
 
-def posed_motion(package, poses, fps, name):
+def posed_motion(package, poses, fps, name, root_positions=None):
     """A :class:`~mocap_core.motion.Motion` of the package's skeleton posed by ``poses (n, 4K)``.
 
-    Joints outside the model's ``joint_names`` stay at identity; the root sits at
-    ``package.rest_root_position`` (m) in every frame. Lengths are written in metres.
+    Joints outside the model's ``joint_names`` stay at identity; the root follows
+    ``root_positions (n, 3)`` m (a :class:`~mocap_core.root_motion.RootTrack`'s: floor y = 0),
+    or, None, sits at ``package.rest_root_position`` (m) in every frame. Lengths are written in
+    metres.
     """
     from ..motion import Motion
     from ..quat import identity
@@ -272,5 +320,6 @@ def posed_motion(package, poses, fps, name):
     skeleton = package.skeleton
     rest = np.asarray(package.rest_root_position, dtype=np.float64).reshape(1, 3)
     base = Motion(skeleton, rest, identity((1, skeleton.n_joints)), fps, name=name)
-    return base.with_pose_vectors(package.joint_names, poses,
-                                  root_positions=np.repeat(rest, len(poses), axis=0))
+    if root_positions is None:
+        root_positions = np.repeat(rest, len(poses), axis=0)
+    return base.with_pose_vectors(package.joint_names, poses, root_positions=root_positions)

@@ -22,9 +22,9 @@ RECORD_PAUSE_S = 0.0005
 @dataclass
 class RecordedTake:
     """A finished take: ``times (F,)`` s of its frames (sensor clock), the rig's ``rotations
-    (F, B, 4)`` of ``bone_names`` and ``locations (F, 3)`` of ``root_bone`` (None: no root
-    motion), the ``action_name``, ``scene_fps`` and ``start_frame`` frozen at Record, and the
-    ``csv_path`` of its sensor CSV."""
+    (F, B, 4)`` of ``bone_names`` and ``locations (F, 3)`` of ``root_bone`` (None: the
+    model's root joint drives no bone), the ``action_name``, ``scene_fps`` and ``start_frame``
+    frozen at Record, and the ``csv_path`` of its sensor CSV."""
 
     times: np.ndarray
     rotations: np.ndarray
@@ -42,7 +42,7 @@ class TakeRecorder:
 
     ``csv_path``: the take's sensor CSV (must not exist; opened at once, so a bad path fails
     here); ``sensor_names``: the layout's S names; ``synthesis``: a fresh
-    :class:`~mocap_core.host_synthesis.PoseSynthesis`; ``retargeter``: the rig's
+    :class:`~mocap_core.root_motion.RootMotionSynthesizer`; ``retargeter``: the rig's
     :class:`~mocap_core.retarget.Retargeter`; ``action_name``, ``scene_fps`` (Hz) and
     ``start_frame`` are frozen here, so renaming the take while recording changes nothing. CSV
     times start at 0 s at the first recorded frame; the CSV is flushed at least once a second,
@@ -118,10 +118,10 @@ class TakeRecorder:
     def _record(self, frame):
         try:
             self._writer.write(frame.time - self._first_time, frame.values)
-            pose, root = self._synthesis.step(self.mounting.apply(frame.values))
-            self._rotations.append(self._retargeter.local_rotations(pose)[0])
-            if root is not None and self._retargeter.root_bone is not None:
-                self._locations.append(self._retargeter.root_locations(root)[0])
+            solved = self._synthesis.step(self.mounting.apply(frame.values))
+            self._rotations.append(self._retargeter.local_rotations(solved.pose)[0])
+            if self._retargeter.root_bone is not None:
+                self._locations.append(self._retargeter.root_locations(solved.root_position)[0])
             self._times.append(frame.time)
         except Exception as error:  # reported by finish(); never raised in the thread
             self.error = f"{type(error).__name__}: {error}"
@@ -141,12 +141,11 @@ class TakeRecorder:
             raise LiveEnded(f"recording failed: {self.error} (the CSV is kept: {self.csv_path})")
         if not self._times:
             return None
-        locations = np.array(self._locations) if len(self._locations) == len(self._times) \
-            else None
+        root_bone = self._retargeter.root_bone
+        locations = None if root_bone is None else np.array(self._locations)
         return RecordedTake(np.asarray(self._times, dtype=np.float64), np.array(self._rotations),
-                            locations, self.bone_names,
-                            self._retargeter.root_bone if locations is not None else None,
-                            self.action_name, self.scene_fps, self.start_frame, self.csv_path)
+                            locations, self.bone_names, root_bone, self.action_name,
+                            self.scene_fps, self.start_frame, self.csv_path)
 
     def abort(self):
         """Close the CSV without keeping the rotations (the CSV stays on disk)."""

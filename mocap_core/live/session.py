@@ -46,8 +46,8 @@ class LiveSession:
     """Drives a rig from a sensor source, one :meth:`tick` per timer event.
 
     ``source``: a not yet started SensorSource; ``synthesis``: a callable making a fresh
-    :class:`~mocap_core.host_synthesis.PoseSynthesis` (the session's own, and one per recorded
-    take); ``rig``: a handle with ``require()`` (the rig's current object, or :class:`LiveEnded`
+    :class:`~mocap_core.root_motion.RootMotionSynthesizer` (the session's own, and one per
+    recorded take: :func:`~mocap_core.host_synthesis.synthesis_of`); ``rig``: a handle with ``require()`` (the rig's current object, or :class:`LiveEnded`
     if it is gone), ``resolve()`` (the object or None) and ``name``; ``rig_setup``:
     ``rig_setup(obj) -> (retargeter, writer)``, the :class:`~mocap_core.retarget.Retargeter` and
     a writer with ``write(obj, rotations (M, 4), location (3,) or None)`` for the rig as it is
@@ -140,11 +140,11 @@ class LiveSession:
         if frame is None:
             self.ended = self.source.finished and self._last_index is not None
             return False
-        if self._synthesis.moves_root and shown is not None:
+        if self._synthesis.solver is not None and shown is not None:  # the root travels
             self._catch_up(shown, frame.index)
-        pose, root = self._synthesis.step(self.mounting.apply(frame.values))
-        location = None if root is None else self.retargeter.root_locations(root)
-        self.writer.write(obj, self.retargeter.local_rotations(pose)[-1],
+        solved = self._synthesis.step(self.mounting.apply(frame.values))
+        location = self.retargeter.root_locations(solved.root_position)
+        self.writer.write(obj, self.retargeter.local_rotations(solved.pose)[-1],
                           None if location is None else location[-1])
         self.stats.count(started, self.clock())
         return True

@@ -20,7 +20,7 @@ class LiveStats:
     a frame to the pose written over the last :data:`TICK_WINDOW` ticks that showed one (ms);
     ``frames_shown``, ``frames_skipped`` (newer frames arrived before the older were shown:
     never shown, still recorded), ``frames_stepped`` (of the skipped ones, those synthesized
-    unseen so the root's travel counts them: with root motion) and ``frames_waiting`` (dropped
+    unseen so the root's travel counts them: a model with root motion) and ``frames_waiting`` (dropped
     because a sensor had no reading yet).
     """
 

@@ -46,12 +46,14 @@ class TrainingData:
     unit quaternions of ``context.joint_names``, ``take (n,) int`` take id per frame (frames of a
     take contiguous, in time order; ``None``: one take), ``context`` (:class:`ModelContext`);
     and what a database adds: ``skeleton``, the full skeleton of the takes (for a method that
-    poses it; ``None`` for bare arrays), and ``copies (N, n, 3S) float32 g``, simulated copies of
-    the readings (``None``: none).
+    poses it; ``None`` for bare arrays), ``copies (N, n, 3S) float32 g``, simulated copies of
+    the readings (``None``: none), and ``root_motion (n, 8) float16``, what each frame says about
+    root motion (:func:`~mocap_core.root_features.database_root`; ``None``: nothing, a model of
+    it stays in place).
 
     :meth:`of` makes one from a :class:`~mocap_core.database.Database` (or anything with ``c``,
     ``q``, ``take``, ``joint_names``, ``sensor_names``, ``sensor_bones`` and ``fps``; ``skeleton``
-    and ``copies`` if it has them).
+    and ``copies`` if it has them, ``root_motion`` from its root positions and skeleton).
     """
 
     c: np.ndarray
@@ -60,19 +62,23 @@ class TrainingData:
     context: ModelContext
     skeleton: object = None
     copies: np.ndarray = None
+    root_motion: np.ndarray = None
 
     @classmethod
     def of(cls, data):
         """``data`` checked -> TrainingData; ValueError naming what does not fit."""
         if isinstance(data, TrainingData):
             return cls.checked(data.c, data.q, data.take, data.context, data.skeleton,
-                               data.copies)
+                               data.copies, data.root_motion)
+        from ..root_features import database_root
+
         context = ModelContext(data.joint_names, data.sensor_names, data.sensor_bones, data.fps)
+        rows = database_root(data)[0]
         return cls.checked(data.c, data.q, data.take, context, getattr(data, "skeleton", None),
-                           getattr(data, "copies", None))
+                           getattr(data, "copies", None), rows if len(rows) else None)
 
     @classmethod
-    def checked(cls, c, q, take, context, skeleton=None, copies=None):
+    def checked(cls, c, q, take, context, skeleton=None, copies=None, root_motion=None):
         """A TrainingData of the arrays after checking shapes and values against ``context``."""
         c = np.asarray(c, dtype=np.float64)
         q = np.asarray(q, dtype=np.float64)
@@ -95,13 +101,17 @@ class TrainingData:
                 raise ValueError(f"copies {copies.shape} are not copies of c {c.shape}")
             if not np.all(np.isfinite(copies)):
                 raise ValueError("the copies contain NaN or infinite values")
-        return cls(c, q, take, context, skeleton, copies)
+        if root_motion is not None and np.shape(root_motion) != (len(c), 8):
+            raise ValueError(f"root motion {np.shape(root_motion)} is not 8 numbers per frame "
+                             f"of the {len(c)} frames")
+        return cls(c, q, take, context, skeleton, copies, root_motion)
 
     def subset(self, joints, sensors=None):
         """The frames of joint indices ``joints`` (q columns) and sensor indices ``sensors``
-        (c channels; ``None``: every sensor), in the given order."""
+        (c channels; ``None``: every sensor), in the given order (the same frames: their root
+        motion kept)."""
         every = sensors is None
         sensors = np.arange(len(self.context.sensor_names)) if every else sensors
         c = self.c if every else self.c[:, channels_of(sensors)]
         return TrainingData(c, self.q[:, columns_of(joints)], self.take,
-                            self.context.subset(joints, sensors))
+                            self.context.subset(joints, sensors), root_motion=self.root_motion)

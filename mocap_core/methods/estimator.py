@@ -104,6 +104,12 @@ class Estimator(Parameterized):
         """What the fitted model learned, one short phrase for summaries ("" if nothing)."""
         return ""
 
+    def offline_solver(self):
+        """The solver of whole recorded takes that looks ahead (an object with ``solve(frames,
+        progress=None) -> (poses, matched)``, :mod:`~.offline`), or None: this method has only
+        its causal synthesizer (the default)."""
+        return None
+
     # -------------------------------------------------------------------------- model file
     def to_arrays(self):
         """The learned arrays by name (plain numeric arrays, see ``arrays``)."""
@@ -125,6 +131,9 @@ class Estimator(Parameterized):
         model.check_params()
         model._set_context(context)
         model._load_arrays(arrays)
+        searched = getattr(cls, "searched", None)
+        if searched and len(getattr(model, searched + "_")) == 0:
+            raise ArrayError(searched, "has no rows: the model holds no training frames")
         model._restore()
         return model
 

@@ -210,6 +210,18 @@ class PartsModel(Estimator):
             out[:, columns_of(joints)] = model.predict(frames, takes)
         return out
 
+    def root_motion(self):
+        """The parts' shared root motion per database row
+        (:meth:`~.matching.MotionMatchingModel.root_motion`; None: none)."""
+        return self.body_.root_motion()
+
+    def offline_solver(self):
+        """The :class:`~.offline.MatcherTakeSolver` of this fitted model (the offline solve of
+        a recorded take)."""
+        from .offline import MatcherTakeSolver
+
+        return MatcherTakeSolver.of(self)
+
     def synthesizer(self, smoothing=None):
         """A :class:`PartsSynthesizer`; ``smoothing`` (half-life, s) ``None`` takes each part's
         default."""
@@ -329,6 +341,10 @@ class PartsSynthesizer(Synthesizer):
         for part, part_terms, columns in zip(self.parts, terms, self._part_columns):
             pose[columns] = part.blended(part_terms, i)
         return pose
+
+    def matchers(self):
+        """The parts' :class:`~.matching.MatchingSynthesizer` s, the trunk first."""
+        return list(self.parts)
 
     def follow(self, pose):
         """Take ``pose (4K,)`` (unit, float64) as the last output of every part."""
