@@ -1,10 +1,11 @@
 """Drive the installed extension in a real Blender window, as a user would, and check it.
 
 The first run: the extension disabled and enabled again, then the Mocap tab, Try the Demo, Start
-Live, Record and Stop Recording, timed from the enabling to the keyed take (clicks counted);
-Ctrl+Z after the recording (the take stays) and redo; the subpanels opened (the strapping
+Live, Record and Stop Recording, timed from the enabling to the keyed take (clicks counted; the
+take's root moves), Back to Origin; Ctrl+Z after the recording (the take stays) and redo; the subpanels opened (the strapping
 picture); a Bake of 10,000 frames with Blender's redraws counted while it runs (keys on whole
-frames, the frame range and the active action set) and one stopped by Esc; a calibration of a
+frames, the root's location, the frame range and the active action set), a short take baked
+offline, As Live and In Place, and one stopped by Esc; a calibration of a
 Simulated source strapped 90 degrees off and one with the forearm remotes swapped; Live on a
 sensor file through a rename, undo, redo, deleting the armature, a take recorded to the end of
 the replay and a file load; a Scan without remotes and its setup steps copied; training from the
@@ -233,6 +234,32 @@ def sensor_file(path, frames_wanted, take="03_04", seed=5):
     return path
 
 
+def root_travel(action, root="Hips"):
+    """``(horizontal spread, height spread)`` m of the root bone's location keys in ``action``
+    (the model's armature: its root bone points up, so its location's x and z are the floor's),
+    or None without location keys."""
+    try:
+        _, locations = module("addon.keying").read_keys(action, root, "location", 3)
+    except KeyError:
+        return None
+    spread = locations.max(axis=0) - locations.min(axis=0)
+    return float(max(spread[0], spread[2])), float(spread[1])
+
+
+def check_root_moves(checks, name, action):
+    """The check ``name``: ``action`` keys the root bone's location, and it moves."""
+    travel = root_travel(action) if action else None
+    checks.check(name, travel is not None and max(travel) > 0.01,
+                 f"root spread {travel[0]:.2f} m over the floor, {travel[1]:.2f} m in height"
+                 if travel else "no location keys")
+
+
+def root_world(obj, root="Hips"):
+    """Where the root bone's head is in the world now (m; the scene evaluated first)."""
+    bpy.context.view_layer.update()
+    return (obj.matrix_world @ obj.pose.bones[root].matrix).translation.copy()
+
+
 # --------------------------------------------------------------------------- first run
 
 def first_run(checks, runtime, args):
@@ -288,7 +315,22 @@ def first_run(checks, runtime, args):
     checks.check("the take is keyed on whole scene frames",
                  len(keys) > 0 and all(float(k).is_integer() for k in keys),
                  f"{len(keys)} keys, frames {keys[0]:.0f}-{keys[-1]:.0f}" if len(keys) else "")
+    check_root_moves(checks, "the take keys the root's location: it moves", take)
     yield from sidebar_pages(checks, "first-run-4-recorded")
+    yield from back_to_origin(checks, runtime)
+
+
+def back_to_origin(checks, runtime):
+    """Back to Origin during Live: the root is drawn over the armature's origin again."""
+    obj = settings().rig.armature
+    yield 2.0
+    before = root_world(obj) - obj.matrix_world.translation
+    checks.check("Back to Origin", click("live_back_to_origin") == {'FINISHED'})
+    yield 0.05  # a tick or two: the root has not gone far from where it starts again
+    after = root_world(obj) - obj.matrix_world.translation
+    checks.check("Back to Origin: the root is over the armature's origin again",
+                 after.xy.length < 0.05 and live_running(runtime),
+                 f"{before.xy.length:.2f} m from it before, {after.xy.length:.2f} m after")
 
 
 def undo_after_record(checks, runtime):
@@ -434,7 +476,11 @@ def bake_checks(checks, runtime, args):
                  (int(keys[0]), int(keys[-1])) and obj.animation_data.action == action,
                  f"frames {scene.frame_start}-{scene.frame_end}, active action "
                  f"{getattr(obj.animation_data.action, 'name', None)}")
+    check_root_moves(checks, "the bake keys the root's location (offline solve): it moves",
+                     action)
     yield from sidebar_pages(checks, "bake-done")
+    yield from short_bakes(checks, runtime, args)
+    bake.sensor_file = str(args.out / "bake-10000.csv")
     bake.action_name = "Cancelled"
     checks.check("a second Bake starts", click("bake") == {'RUNNING_MODAL'})
     yield 1.5
@@ -446,6 +492,51 @@ def bake_checks(checks, runtime, args):
                  runtime.state.bake_status)
     scene.frame_start, scene.frame_end = 1, 250
     yield 0.5
+
+
+def baked(runtime, name, as_live=False, in_place=False):
+    """Bake the Bake panel's sensor file as ``name`` with As Live and In Place set; yields
+    until it ends -> the action (None if it failed)."""
+    bake = settings().bake
+    bake.action_name, bake.as_live = name, as_live
+    settings().rig.in_place = in_place
+    click("bake")
+    yield from wait_for(lambda: runtime.state.bake is None, 600, step=0.1)
+    bake.as_live, settings().rig.in_place = False, False
+    return bpy.data.actions.get(name)
+
+
+def short_bakes(checks, runtime, args):
+    """One short take baked three ways: offline (the default), As Live, and In Place."""
+    settings().bake.sensor_file = str(sensor_file(args.out / "bake-1200.csv", 1200,
+                                                  take="02_01"))
+    offline = yield from baked(runtime, "Offline1200")
+    as_live = yield from baked(runtime, "AsLive1200", as_live=True)
+    still = yield from baked(runtime, "InPlace1200", in_place=True)
+    keying = module("addon.keying")
+    if offline is None or as_live is None or still is None:
+        checks.check("bake offline, As Live and In Place", False, runtime.state.bake_status)
+        return
+    import numpy
+
+    angles = []
+    for bone in ("LeftUpLeg", "RightForeArm", "Spine"):
+        a = keying.read_rotation_keys(offline, bone)[1]
+        b = keying.read_rotation_keys(as_live, bone)[1]
+        dots = numpy.abs((a * b).sum(axis=1)).clip(0.0, 1.0)
+        angles.append(float(numpy.degrees(2.0 * numpy.arccos(dots)).mean()))
+    moved, live_moved = root_travel(offline), root_travel(as_live)
+    checks.check("Bake As Live differs from the offline solve; the root moves in both",
+                 min(angles) > 0.1 and min(max(moved), max(live_moved)) > 0.01,
+                 f"mean angle between them {', '.join(f'{a:.1f}' for a in angles)} deg "
+                 f"(LeftUpLeg, RightForeArm, Spine); root spread over the floor "
+                 f"{moved[0]:.2f} m offline, {live_moved[0]:.2f} m As Live")
+    spread = root_travel(still)
+    checks.check("Bake In Place: the root stays over the origin, its height still moves",
+                 spread is not None and spread[0] < 1e-4 and spread[1] > 0.005,
+                 f"spread {spread[0]:.5f} m over the floor, {spread[1]:.2f} m in height"
+                 if spread else "no location keys")
+    yield from sidebar_pages(checks, "bake-as-live")
 
 
 # ------------------------------------------------------------------------ calibration

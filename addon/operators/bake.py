@@ -20,9 +20,9 @@ from ..bake import BakeRun
 from ..rig import RigHandle
 from ..scene_setup import model_path
 from .common import (REPORTED_ERRORS, armature, bone_map, busy, existing_file, first_missing,
-                     live_mounting, missing_model, missing_rig, model_package, poll_needs,
-                     redraw_sidebar, reports_errors, scene_fps, settings, simulated_take,
-                     strapping_layout)
+                     live_mounting, missing_model, missing_rig, model_package, needs_running,
+                     poll_needs, redraw_sidebar, reports_errors, scene_fps, settings,
+                     simulated_take, strapping_layout)
 
 #: How often the Bake operator looks at its thread, s.
 POLL_INTERVAL_S = 0.05
@@ -180,10 +180,7 @@ class LOWCOST_MOCAP_OT_bake_cancel(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        if runtime.state.bake is None:
-            cls.poll_message_set("No bake is running")
-            return False
-        return True
+        return poll_needs(cls, context, needs_running("bake", "No bake is running"))
 
     def execute(self, context):
         runtime.state.cancel_bake()

@@ -340,6 +340,12 @@ def busy(context):
     return None
 
 
+def needs_running(what, message):
+    """A check for :func:`poll_needs`: ``message`` while nothing of the kind ``what`` runs
+    (``runtime.state.<what>`` is None: "live", "bake", "training")."""
+    return lambda context: message if getattr(runtime.state, what) is None else None
+
+
 def first_missing(context, *checks):
     """The first of ``checks``' answers that names something missing, or None."""
     for check in checks:

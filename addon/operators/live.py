@@ -21,8 +21,8 @@ from ...mocap_core import EndedRun, LiveEnded, LiveSession, resample_keys, synth
 from .. import keying, runtime, scene_setup
 from ..rig import RigHandle, rig_setup
 from .common import (REPORTED_ERRORS, armature, busy, first_missing, live_mounting,
-                     missing_model, missing_rig, missing_source, model_package, open_source,
-                     poll_needs, push_undo, redraw_sidebar, reports_errors, scene_bone_map,
+                     missing_model, missing_rig, missing_source, model_package, needs_running,
+                     open_source, poll_needs, push_undo, redraw_sidebar, reports_errors, scene_bone_map,
                      scene_fps, settings, show_sensor_status, take_folder)
 
 #: Timer interval of the live loop, s (faster than the 60 Hz sensor frames).
@@ -228,6 +228,10 @@ class LOWCOST_MOCAP_OT_live(bpy.types.Operator):
             end_live("cancelled")
 
 
+#: The poll check of the buttons that need Live running.
+LIVE_RUNNING = needs_running("live", "Live is not running")
+
+
 class LOWCOST_MOCAP_OT_live_stop(bpy.types.Operator):
     """Stop driving the armature (a take being recorded is keyed)"""
 
@@ -237,10 +241,7 @@ class LOWCOST_MOCAP_OT_live_stop(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        if runtime.state.live is None:
-            cls.poll_message_set("Live is not running")
-            return False
-        return True
+        return poll_needs(cls, context, LIVE_RUNNING)
 
     def execute(self, context):
         run = end_live("Stop Live was pressed", undo=False)  # this operator's own undo step
@@ -312,10 +313,7 @@ class LOWCOST_MOCAP_OT_live_back_to_origin(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        if runtime.state.live is None:
-            cls.poll_message_set("Live is not running")
-            return False
-        return True
+        return poll_needs(cls, context, LIVE_RUNNING)
 
     def execute(self, context):
         runtime.state.live.back_to_origin()

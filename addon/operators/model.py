@@ -15,8 +15,8 @@ from ...mocap_core import (DEFAULT_METHOD, TrainingJob, default_takes, expected_
                            form_params, speed_probe, stage_shares)
 from .. import runtime
 from ..scene_setup import absolute, show_model
-from .common import (UserError, model_package, push_undo, redraw_sidebar, reports_errors,
-                     settings, user_data_folder)
+from .common import (UserError, model_package, needs_running, poll_needs, push_undo,
+                     redraw_sidebar, reports_errors, settings, user_data_folder)
 
 #: How often a training is polled, s.
 POLL_INTERVAL_S = 0.25
@@ -245,10 +245,7 @@ class LOWCOST_MOCAP_OT_train_cancel(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        if runtime.state.training is None:
-            cls.poll_message_set("No training is running")
-            return False
-        return True
+        return poll_needs(cls, context, needs_running("training", "No training is running"))
 
     def execute(self, context):
         runtime.state.cancel_training()
