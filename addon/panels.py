@@ -562,8 +562,7 @@ def draw_stats(layout, stats, recording=False):
     column.label(text=f"{stats.frames_shown} shown, {stats.frames_skipped} between redraws",
                  icon='BLANK1')
     if stats.frames_stepped:
-        column.label(text=f"({stats.frames_stepped} of those solved for the root's travel)",
-                     icon='BLANK1')
+        column.label(text=f"{stats.frames_stepped} solved for root travel", icon='BLANK1')
     if stats.frames_waiting:
         column.label(text=f"{stats.frames_waiting} waiting for every sensor", icon='BLANK1')
     if recording or stats.frames_skipped:

@@ -140,24 +140,24 @@ class LiveSession:
         if frame is None:
             self.ended = self.source.finished and self._last_index is not None
             return False
-        if self._synthesis.solver is not None and shown is not None:  # the root travels
-            self._catch_up(shown, frame.index)
-        solved = self._synthesis.step(self.mounting.apply(frame.values))
-        location = self.retargeter.root_locations(solved.root_position)
-        self.writer.write(obj, self.retargeter.local_rotations(solved.pose)[-1],
+        between = self._unseen(shown, frame.index) \
+            if self._synthesis.solver is not None and shown is not None else []
+        track = self._synthesis.run(self.mounting.apply(
+            np.array([f.values for f in between] + [frame.values])), causal=True)
+        location = self.retargeter.root_locations(track.root_positions[-1])
+        self.writer.write(obj, self.retargeter.local_rotations(track.poses[-1])[-1],
                           None if location is None else location[-1])
         self.stats.count(started, self.clock())
         return True
 
-    def _catch_up(self, shown, newest):
-        """Step the synthesis through the frames between the one ``shown`` last and the
-        ``newest`` (root motion: each frame is travel), at most :data:`MAX_CATCH_UP` of them;
-        they are not shown. Frames with a sensor not reading are passed over."""
+    def _unseen(self, shown, newest):
+        """The frames between the one ``shown`` last and the ``newest``, at most
+        :data:`MAX_CATCH_UP` of them, that the synthesis solves unseen before the newest (root
+        motion: each frame is travel; one run of the synthesizer, bit for bit its step loop);
+        frames with a sensor not reading are passed over."""
         between = [f for f in self.source.frames_after(shown) if f.index < newest]
-        for frame in between[-MAX_CATCH_UP:]:
-            if np.all(np.isfinite(frame.values)):
-                self._synthesis.step(self.mounting.apply(frame.values))
         self.stats.frames_stepped += len(between[-MAX_CATCH_UP:])
+        return [f for f in between[-MAX_CATCH_UP:] if np.all(np.isfinite(f.values))]
 
     def back_to_origin(self, heading=0.0):
         """The root back at the origin facing ``heading`` (rad from +Z towards +X), the
