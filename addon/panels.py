@@ -528,8 +528,8 @@ class VIEW3D_PT_mocap_live(MocapPanel, bpy.types.Panel):
                          icon='PIVOT_CURSOR')
         draw_path(layout, live, "take_dir")
         if live.take_dir.startswith("//") and not bpy.data.filepath:  # (Blender 5 shows it red)
-            draw_lines(layout, context, "The .blend is not saved yet: takes go to the add-on's "
-                       "folder in Blender's user data", icon='INFO')
+            draw_lines(layout, context, "Unsaved file: takes go to the add-on's folder",
+                       icon='INFO')
         recorder = None if session is None else session.recorder
         if recorder is None:
             layout.prop(live, "take_name")
