@@ -10,8 +10,8 @@ The public API (what scripts and the Blender add-on use; everything else is inte
   :func:`simulate_readings`, :func:`simulation_named` (the simulations: ``ideal``,
   ``randomized``, ``other``; :data:`TRAINING_SIMULATIONS`, :class:`Ranges` of ``randomized``),
   :func:`read_sensor_csv`, :func:`write_sensor_csv`, :class:`ReplaySource`;
-- calibration and mounts: :func:`routine_motion`, :func:`calibrate`, :func:`apply_mounts`,
-  :func:`take_mounts`;
+- calibration and mounts: :func:`routine_motion`, :func:`calibrate` (a recording of at most
+  :data:`MAX_RECORDING_S`), :func:`apply_mounts`, :func:`take_mounts`;
 - databases: :class:`Database`, :func:`build_database` (:data:`DEFAULT_COPIES`),
   :func:`load_database`, :func:`read_take`, :func:`default_takes` and :func:`cmu_index` (the
   embedded CMU takes);
@@ -29,7 +29,9 @@ The public API (what scripts and the Blender add-on use; everything else is inte
   :func:`root_column`, :func:`pose_positions`, :func:`third_difference_norms`), reports
   (:func:`format_comparison`, :func:`markdown_table`, :data:`FIELD_COLUMNS`,
   :func:`markdown_action_table`), :func:`realistic_frames` (benchmark input);
-- files and runs: :func:`check_outputs` (an output's guard), :func:`replacing`,
+- files and runs: :func:`check_outputs` (an output's guard), :class:`OneLineParser` (a
+  script's options, errors in one line as the command line's), :func:`printable` (text safe to
+  print in one line), :func:`replacing`,
   :func:`write_text`, :func:`read_text`, :func:`parse_json`, :func:`map_in_order` (work over
   takes in processes or a cluster);
 - errors: :class:`MocapError` (every error of bad input is one) and :func:`guarded` (a
@@ -55,6 +57,7 @@ _EXPORTS = {
     "read_sensor_csv": ".sensorfile", "write_sensor_csv": ".sensorfile",
     "ReplaySource": ".devices.sources",
     "routine_motion": ".calibration.routine", "calibrate": ".calibration.solver",
+    "MAX_RECORDING_S": ".calibration.solver",
     "apply_mounts": ".mounts", "take_mounts": ".mounts",
     "Database": ".database", "load_database": ".database",
     "build_database": ".build", "read_take": ".build", "DEFAULT_COPIES": ".copies",
@@ -80,7 +83,7 @@ _EXPORTS = {
     "format_comparison": ".evaluation.reports", "markdown_table": ".evaluation.reports",
     "FIELD_COLUMNS": ".evaluation.reports", "markdown_action_table": ".evaluation.reports",
     "realistic_frames": ".evaluation.bench",
-    "check_outputs": ".commands.arguments",
+    "check_outputs": ".commands.arguments", "OneLineParser": ".cli", "printable": ".terminal",
     "replacing": ".fileio", "write_text": ".fileio", "read_text": ".fileio",
     "parse_json": ".fileio",
     "map_in_order": ".parallel",
