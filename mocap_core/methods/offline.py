@@ -20,7 +20,8 @@ The solve is deterministic (the same take gives the same numbers) but not the li
 ``solve_take(..., causal=True)`` (:mod:`mocap_core.solve`) gives that. Speed: the features of
 every part come from one low-pass of the readings (:func:`~.features.lowpass_take`), the
 network runs by BLAS (:meth:`~.learned.PoseNetwork.take_poses`) in a second thread while this
-one searches the candidates, block after block.
+one searches every part's candidates (which need no prior), then solves the paths block after
+block.
 """
 
 from concurrent.futures import ThreadPoolExecutor
@@ -83,17 +84,20 @@ class MatcherTakeSolver:
         """``(poses (n, 4K), matched)`` before smoothing: each part's best paths (through the
         prior ``prior(first, last) -> (last - first, 4K)`` poses, if given), assembled."""
         poses = np.empty((readings.n, self.n_outputs))
+        features = [model.project(model.extractor().take_windows(*readings.lowpassed(
+            model.extractor(), sensors))) for model, _, sensors in self.parts]
+        # every part's searches first: they need no prior, so they run while another thread
+        # computes it (guided's look-ahead network)
+        found = [self.search.search(model, z) for (model, _, _), z in zip(self.parts, features)]
         matched = []
-        for k, (model, joints, sensors) in enumerate(self.parts):
+        for k, ((model, joints, _), z) in enumerate(zip(self.parts, features)):
             columns = columns_of(joints)
-            z = model.project(model.extractor().take_windows(*readings.lowpassed(
-                model.extractor(), sensors)))
             part_prior = None if prior is None else _columns_of_prior(prior, columns)
             prior_columns = columns_of(prior_joints(model, joints != self.prior_skip))
             part_progress = None if progress is None else _scaled(progress, k, len(self.parts))
-            poses[:, columns], found = self.search.solve(model, z, part_prior, prior_columns,
-                                                         part_progress)
-            matched.append(found)
+            poses[:, columns], part_matched = self.search.solve(
+                model, z, part_prior, prior_columns, part_progress, found[k])
+            matched.append(part_matched)
         return poses, matched
 
 

@@ -81,21 +81,30 @@ class TrackSearch:
     n_blend: int = 15
     temperature: float = 1.0
 
-    def solve(self, model, z, prior=None, prior_columns=None, progress=None):
+    def search(self, model, z):
+        """The candidates' searches of a take's feature vectors ``z (n, d)``, n >= 1: ``(searched
+        (b,) int64, hits (b, n_fresh) int64)``, the frames searched (every ``search_every``-th
+        and the last) and the database rows each found, all at once (fewer passes over the
+        index's lists). They need no prior: :class:`~.offline.MatcherTakeSolver` runs them
+        while the prior is being computed."""
+        searched = np.unique(np.r_[np.arange(0, len(z), self.search_every), len(z) - 1])
+        return searched, fresh_rows(model, z[searched], self.n_fresh, self.probe)
+
+    def solve(self, model, z, prior=None, prior_columns=None, progress=None, found=None):
         """Blended poses ``(n, 4J) float64`` (unit quaternions of the model's joints) and their
         :class:`MatchedFrames` for the feature vectors ``z (n, d)`` of a take (``model.project``
         of its windows). ``prior``: a callable ``prior(first, last) -> (last - first, 4J)``
         giving the pose each frame's candidates are pulled toward, compared over the
         pose-vector ``prior_columns`` (None: every column), or None; ``progress``: a callable
-        given the fraction done after each block, or None."""
+        given the fraction done after each block, or None; ``found``: :meth:`search` of ``z``
+        if already made (None: made here)."""
         n = len(z)
         poses = np.empty((n, model.n_outputs_))
         rows = np.zeros((n, self.n_blend), dtype=np.int64)
         weights = np.zeros((n, self.n_blend))
         margin = max(1, int(round(MARGIN_S * model.fps_)))
-        searched = np.unique(np.r_[np.arange(0, n, self.search_every), n - 1])
-        hits = fresh_rows(model, z[searched], self.n_fresh, self.probe)  # all at once: fewer
-        for start in range(0, n, BLOCK_FRAMES):                          # passes over the lists
+        searched, hits = self.search(model, z) if found is None else found
+        for start in range(0, n, BLOCK_FRAMES):
             stop = min(n, start + BLOCK_FRAMES)
             first, last = max(0, start - margin), min(n, stop + margin)
             block_prior = None if prior is None else prior(first, last)
