@@ -10,7 +10,8 @@ The public API (what scripts and the Blender add-on use; everything else is inte
   :func:`simulate_readings`, :func:`simulation_named` (the simulations: ``ideal``,
   ``randomized``, ``other``; :data:`TRAINING_SIMULATIONS`, :class:`Ranges` of ``randomized``),
   :func:`read_sensor_csv`, :func:`write_sensor_csv`, :class:`ReplaySource`;
-- calibration and mounts: :func:`routine_motion`, :func:`calibrate`, :func:`apply_mounts`,
+- calibration and mounts: :func:`routine_motion` (on :func:`default_skeleton`), :func:`calibrate`
+  (recordings up to :data:`MAX_RECORDING_S`; :class:`CalibrationError`), :func:`apply_mounts`,
   :func:`take_mounts`;
 - databases: :class:`Database`, :func:`build_database` (:data:`DEFAULT_COPIES`),
   :func:`load_database`, :func:`read_take`, :func:`default_takes` and :func:`cmu_index` (the
@@ -32,8 +33,10 @@ The public API (what scripts and the Blender add-on use; everything else is inte
 - files and runs: :func:`check_outputs` (an output's guard), :func:`replacing`,
   :func:`write_text`, :func:`read_text`, :func:`parse_json`, :func:`map_in_order` (work over
   takes in processes or a cluster);
-- errors: :class:`MocapError` (every error of bad input is one) and :func:`guarded` (a
-  script's main under the command line's one-line error policy).
+- errors: :class:`MocapError` (every error of bad input is one), :func:`guarded` (a script's
+  main under the command line's one-line error policy) and :class:`OneLineParser` (a script's
+  options, their errors one line as the command line's); :func:`printable` (text from a file
+  made safe to print on one line).
 
 Importing the package imports nothing (each name is loaded on first use), and every name above
 needs numpy only to import, so ``import mocap_core`` stays light inside Blender.
@@ -55,6 +58,8 @@ _EXPORTS = {
     "read_sensor_csv": ".sensorfile", "write_sensor_csv": ".sensorfile",
     "ReplaySource": ".devices.sources",
     "routine_motion": ".calibration.routine", "calibrate": ".calibration.solver",
+    "default_skeleton": ".calibration.routine", "MAX_RECORDING_S": ".calibration.solver",
+    "CalibrationError": ".errors",
     "apply_mounts": ".mounts", "take_mounts": ".mounts",
     "Database": ".database", "load_database": ".database",
     "build_database": ".build", "read_take": ".build", "DEFAULT_COPIES": ".copies",
@@ -84,7 +89,8 @@ _EXPORTS = {
     "replacing": ".fileio", "write_text": ".fileio", "read_text": ".fileio",
     "parse_json": ".fileio",
     "map_in_order": ".parallel",
-    "MocapError": ".errors", "guarded": ".errors",
+    "MocapError": ".errors", "guarded": ".errors", "OneLineParser": ".cli",
+    "printable": ".terminal",
 }  # fmt: skip
 
 __all__ = sorted(_EXPORTS)

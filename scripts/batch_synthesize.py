@@ -49,7 +49,7 @@ def script_arguments(argv):
 
 def parse_args(arguments):
     """The script's options (errors one line, as the command line's: ``OneLineParser``)."""
-    from lowcost_mocap.mocap_core.cli import OneLineParser
+    from lowcost_mocap.mocap_core import OneLineParser
 
     parser = OneLineParser(
         prog="batch_synthesize.py",
@@ -206,7 +206,7 @@ def open_blend(bpy, path):
     """Open the .blend file ``path`` in Blender; MocapError (one line) for a missing file or one
     Blender cannot read (not a .blend, damaged, empty)."""
     from lowcost_mocap.mocap_core import MocapError
-    from lowcost_mocap.mocap_core.terminal import printable
+    from lowcost_mocap.mocap_core import printable
 
     if not path.is_file():
         raise MocapError(f"{path}: no such .blend file")

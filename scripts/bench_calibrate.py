@@ -6,7 +6,7 @@ Usage::
 
 The routine (17.4 s at 60 Hz) is simulated on the embedded CMU skeleton and the default layout
 and repeated end to end; ``calibrate`` (the core function, no file reading) is timed on each
-length, and on one past :data:`~mocap_core.calibration.solver.MAX_RECORDING_S` (refused at
+length, and on one past :data:`~mocap_core.calibration.MAX_RECORDING_S` (refused at
 once). Figures are printed, not asserted: the promise is time linear in the recording's length.
 """
 
@@ -17,11 +17,8 @@ import numpy as np
 
 
 def main():
-    from mocap_core import SensorLayout
-    from mocap_core.calibration import solver
-    from mocap_core.calibration.routine import default_skeleton, routine_motion
-    from mocap_core.errors import CalibrationError
-    from mocap_core.sensing.ideal import simulate_readings
+    from mocap_core import (MAX_RECORDING_S, CalibrationError, SensorLayout, calibrate,
+                            default_skeleton, routine_motion, simulate_readings)
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, nargs="+", default=[1, 2, 5, 20, 34])
@@ -31,13 +28,13 @@ def main():
     skeleton = default_skeleton()
     layout = SensorLayout.default(skeleton)
     once = simulate_readings(routine_motion(skeleton, fps=fps), layout, seed=args.seed, fps=fps)
-    longest = int(solver.MAX_RECORDING_S * fps / len(once)) + 1
+    longest = int(MAX_RECORDING_S * fps / len(once)) + 1
     print(f"{'repeats':>8} {'frames':>8} {'length s':>9} {'calibrate s':>12}  result")
     for repeats in [*args.repeats, longest]:
         frames = np.tile(once, (repeats, 1))
         start = time.perf_counter()
         try:
-            result = solver.calibrate(frames, fps, layout, skeleton)
+            result = calibrate(frames, fps, layout, skeleton)
             outcome = (f"poses at {', '.join(f'{a:.1f}' for _, a, _ in result.phases)} s, "
                        f"largest residual {max(f.residual_deg for f in result.fits):.2f} deg")
         except CalibrationError as error:
