@@ -10,8 +10,9 @@ The public API (what scripts and the Blender add-on use; everything else is inte
   :func:`simulate_readings`, :func:`simulation_named` (the simulations: ``ideal``,
   ``randomized``, ``other``; :data:`TRAINING_SIMULATIONS`, :class:`Ranges` of ``randomized``),
   :func:`read_sensor_csv`, :func:`write_sensor_csv`, :class:`ReplaySource`;
-- calibration and mounts: :func:`routine_motion`, :func:`calibrate` (a recording of at most
-  :data:`MAX_RECORDING_S`), :func:`apply_mounts`, :func:`take_mounts`;
+- calibration and mounts: :func:`routine_motion` (on :func:`default_skeleton`), :func:`calibrate`
+  (recordings up to :data:`MAX_RECORDING_S`; :class:`CalibrationError`), :func:`apply_mounts`,
+  :func:`take_mounts`;
 - databases: :class:`Database`, :func:`build_database` (:data:`DEFAULT_COPIES`),
   :func:`load_database`, :func:`read_take`, :func:`default_takes` and :func:`cmu_index` (the
   embedded CMU takes);
@@ -29,13 +30,13 @@ The public API (what scripts and the Blender add-on use; everything else is inte
   :func:`root_column`, :func:`pose_positions`, :func:`third_difference_norms`), reports
   (:func:`format_comparison`, :func:`markdown_table`, :data:`FIELD_COLUMNS`,
   :func:`markdown_action_table`), :func:`realistic_frames` (benchmark input);
-- files and runs: :func:`check_outputs` (an output's guard), :class:`OneLineParser` (a
-  script's options, errors in one line as the command line's), :func:`printable` (text safe to
-  print in one line), :func:`replacing`,
+- files and runs: :func:`check_outputs` (an output's guard), :func:`replacing`,
   :func:`write_text`, :func:`read_text`, :func:`parse_json`, :func:`map_in_order` (work over
   takes in processes or a cluster);
-- errors: :class:`MocapError` (every error of bad input is one) and :func:`guarded` (a
-  script's main under the command line's one-line error policy).
+- errors: :class:`MocapError` (every error of bad input is one), :func:`guarded` (a script's
+  main under the command line's one-line error policy) and :class:`OneLineParser` (a script's
+  options, their errors one line as the command line's); :func:`printable` (text from a file
+  made safe to print on one line).
 
 Importing the package imports nothing (each name is loaded on first use), and every name above
 needs numpy only to import, so ``import mocap_core`` stays light inside Blender.
@@ -57,7 +58,8 @@ _EXPORTS = {
     "read_sensor_csv": ".sensorfile", "write_sensor_csv": ".sensorfile",
     "ReplaySource": ".devices.sources",
     "routine_motion": ".calibration.routine", "calibrate": ".calibration.solver",
-    "MAX_RECORDING_S": ".calibration.solver",
+    "default_skeleton": ".calibration.routine", "MAX_RECORDING_S": ".calibration.solver",
+    "CalibrationError": ".errors",
     "apply_mounts": ".mounts", "take_mounts": ".mounts",
     "Database": ".database", "load_database": ".database",
     "build_database": ".build", "read_take": ".build", "DEFAULT_COPIES": ".copies",
@@ -83,11 +85,12 @@ _EXPORTS = {
     "format_comparison": ".evaluation.reports", "markdown_table": ".evaluation.reports",
     "FIELD_COLUMNS": ".evaluation.reports", "markdown_action_table": ".evaluation.reports",
     "realistic_frames": ".evaluation.bench",
-    "check_outputs": ".commands.arguments", "OneLineParser": ".cli", "printable": ".terminal",
+    "check_outputs": ".commands.arguments",
     "replacing": ".fileio", "write_text": ".fileio", "read_text": ".fileio",
     "parse_json": ".fileio",
     "map_in_order": ".parallel",
-    "MocapError": ".errors", "guarded": ".errors",
+    "MocapError": ".errors", "guarded": ".errors", "OneLineParser": ".cli",
+    "printable": ".terminal",
 }  # fmt: skip
 
 __all__ = sorted(_EXPORTS)

@@ -205,7 +205,8 @@ BLEND_MAGIC = (b"BLENDER", b"\x1f\x8b", b"\x28\xb5\x2f\xfd")
 def open_blend(bpy, path):
     """Open the .blend file ``path`` in Blender; MocapError (one line) for a missing file or one
     Blender cannot read (not a .blend, damaged, empty)."""
-    from lowcost_mocap.mocap_core import MocapError, printable
+    from lowcost_mocap.mocap_core import MocapError
+    from lowcost_mocap.mocap_core import printable
 
     if not path.is_file():
         raise MocapError(f"{path}: no such .blend file")
