@@ -10,9 +10,9 @@ The public API (what scripts and the Blender add-on use; everything else is inte
   :func:`simulate_readings`, :func:`simulation_named` (the simulations: ``ideal``,
   ``randomized``, ``other``; :data:`TRAINING_SIMULATIONS`, :class:`Ranges` of ``randomized``),
   :func:`read_sensor_csv`, :func:`write_sensor_csv`, :class:`ReplaySource`;
-- calibration and mounts: :func:`routine_motion`, :func:`calibrate` (at most
-  :data:`MAX_RECORDING_S` of recording; :func:`default_skeleton`: the routine's performer),
-  :func:`apply_mounts`, :func:`take_mounts`;
+- calibration and mounts: :func:`routine_motion` (on :func:`default_skeleton`), :func:`calibrate`
+  (recordings up to :data:`MAX_RECORDING_S`; :class:`CalibrationError`), :func:`apply_mounts`,
+  :func:`take_mounts`;
 - databases: :class:`Database`, :func:`build_database` (:data:`DEFAULT_COPIES`),
   :func:`load_database`, :func:`read_take`, :func:`default_takes` and :func:`cmu_index` (the
   embedded CMU takes);
@@ -33,15 +33,16 @@ The public API (what scripts and the Blender add-on use; everything else is inte
 - files and runs: :func:`check_outputs` (an output's guard), :func:`replacing`,
   :func:`write_text`, :func:`read_text`, :func:`parse_json`, :func:`map_in_order` (work over
   takes in processes or a cluster);
-- errors: :class:`MocapError` (every error of bad input is one), :func:`guarded` (a
-  script's main under the command line's one-line error policy), :class:`OneLineParser` (a
-  script's options, their errors one line) and :func:`printable` (text from outside made safe
-  to print);
+- errors: :class:`MocapError` (every error of bad input is one), :func:`guarded` (a script's
+  main under the command line's one-line error policy) and :class:`OneLineParser` (a script's
+  options, their errors one line as the command line's); :func:`printable` (text from a file
+  made safe to print on one line);
 - the add-on's shell (none of it needs Blender): retargeting onto a rig (:class:`BoneMap`,
   :class:`RigRest`, :class:`Retargeter`, :func:`armature_bones`, :func:`resample_keys`: keys
   on whole scene frames), the live path (:class:`LiveSession`, :class:`TakeRecorder`,
-  :class:`BackgroundSource`, :class:`LiveStats`, :func:`synthesis_of` (a fresh
-  :class:`RootMotionSynthesizer` per run), :class:`TakeSynthesis`: a take in a child process), the sources and the scan (:class:`WiiSource`,
+  :class:`BackgroundSource`, :class:`LiveStats`, :func:`synthesis_of`: a fresh
+  :class:`RootMotionSynthesizer` per run; :class:`TakeSynthesis`: a take in a child process),
+  the sources and the scan (:class:`WiiSource`,
   :class:`SimulatedSource`, :class:`SensorAssignment`, :class:`RemoteScan`), :class:`Mounting`,
   calibration and training as a host runs them (:class:`CalibrationRun`, :class:`TrainingJob`:
   its progress per take, stage and epoch; :func:`form_params`, :func:`speed_probe` and
@@ -68,6 +69,7 @@ _EXPORTS = {
     "ReplaySource": ".devices.sources",
     "routine_motion": ".calibration.routine", "calibrate": ".calibration.solver",
     "default_skeleton": ".calibration.routine", "MAX_RECORDING_S": ".calibration.solver",
+    "CalibrationError": ".errors",
     "apply_mounts": ".mounts", "take_mounts": ".mounts",
     "Database": ".database", "load_database": ".database",
     "build_database": ".build", "read_take": ".build", "DEFAULT_COPIES": ".copies",

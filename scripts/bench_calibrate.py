@@ -6,7 +6,7 @@ Usage::
 
 The routine (17.4 s at 60 Hz) is simulated on the embedded CMU skeleton and the default layout
 and repeated end to end; ``calibrate`` (the core function, no file reading) is timed on each
-length, and on one past :data:`~mocap_core.calibration.solver.MAX_RECORDING_S` (refused at
+length, and on one past :data:`~mocap_core.calibration.MAX_RECORDING_S` (refused at
 once). Figures are printed, not asserted: the promise is time linear in the recording's length.
 """
 
@@ -17,7 +17,7 @@ import numpy as np
 
 
 def main():
-    from mocap_core import (MAX_RECORDING_S, MocapError, SensorLayout, calibrate,
+    from mocap_core import (MAX_RECORDING_S, CalibrationError, SensorLayout, calibrate,
                             default_skeleton, routine_motion, simulate_readings)
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -37,7 +37,7 @@ def main():
             result = calibrate(frames, fps, layout, skeleton)
             outcome = (f"poses at {', '.join(f'{a:.1f}' for _, a, _ in result.phases)} s, "
                        f"largest residual {max(f.residual_deg for f in result.fits):.2f} deg")
-        except MocapError as error:
+        except CalibrationError as error:
             outcome = f"refused: {error}"
         seconds = time.perf_counter() - start
         print(f"{repeats:8d} {len(frames):8d} {len(frames) / fps:9.0f} {seconds:12.2f}  {outcome}")
