@@ -82,12 +82,15 @@ def bake_motion(obj, motion, action_name, start_frame, scene_fps, active=False):
     """Key the joint rotations of a core :class:`~mocap_core.motion.Motion` (e.g. a captured
     BVH take) onto ``obj``, an armature with a bone per joint of the motion's skeleton (as
     :func:`~.rig.build_armature` makes), through the same retargeting as synthesized poses, on
-    whole scene frames from ``start_frame``. Returns the new action (on its own NLA track
-    unless ``active``)."""
+    whole scene frames from ``start_frame``, with its root's location: its travel from over the
+    origin (where a synthesized take starts), its height as captured. Returns the new action
+    (on its own NLA track unless ``active``)."""
     names = motion.skeleton.names
     retargeter = Retargeter(motion.skeleton, names, BoneMap.identity(names), rig_rest(obj))
     times = np.arange(motion.n_frames) / motion.fps
-    keys = take_keys(retargeter, times, motion.rotations.reshape(motion.n_frames, -1), None,
+    roots = motion.root_positions.copy()
+    roots[:, [0, 2]] -= roots[0, [0, 2]]
+    keys = take_keys(retargeter, times, motion.rotations.reshape(motion.n_frames, -1), roots,
                      start_frame, scene_fps)
     return key_synthesized(obj, retargeter, keys, action_name, active)
 

@@ -20,7 +20,7 @@ from lowcost_mocap.addon import keying, rig  # noqa: E402
 from lowcost_mocap.mocap_core import (BoneMap, Mount, Mounts, apply_mounts,  # noqa: E402
                                       load_model, mounts_path, quat, read_bvh, read_sensor_csv,
                                       synthesize_take, turned_about_limbs, write_sensor_csv)
-from lowcost_mocap.mocap_core.retarget import Y_UP_TO_Z_UP  # noqa: E402
+from lowcost_mocap.mocap_core.retarget import Y_UP_TO_Z_UP, core_to_blender  # noqa: E402
 
 SCRIPT = REPO_ROOT / "scripts" / "batch_synthesize.py"
 
@@ -139,6 +139,15 @@ def test_the_captured_take_stands_beside_the_synthesized_one_in_an_empty_scene(t
     w = world[0, motion.skeleton.subset_indices(names)]
     expected = quat.multiply(quat.multiply(c, w), quat.conjugate(c))
     assert np.max(quat.angle_between(deltas, expected)) < 1e-3
+    # its root travels as captured, from over its armature's origin (as a synthesized take)
+    hips = captured.pose.bones["Hips"]
+    here = np.array(captured.matrix_world @ hips.head)
+    scene.frame_set(1)
+    start = np.array(captured.matrix_world @ hips.head)
+    roots = motion.root_positions
+    assert np.allclose(here - start, core_to_blender(roots[k] - roots[0]), atol=1e-4)  # m
+    assert np.allclose(start[:2], captured.location[:2], atol=1e-4)
+    assert start[2] == pytest.approx(roots[0, 1], abs=1e-4)  # the captured height
 
 
 def test_bake_onto_a_rig_in_a_blend_with_a_bone_map(tmp_path):
