@@ -52,6 +52,8 @@ _EXPORTS = {
     "simulate_readings": ".sensing.ideal",
     "simulation_named": ".sensing.catalogue", "TRAINING_SIMULATIONS": ".sensing.catalogue",
     "Ranges": ".sensing.randomized",
+    "VARIATIONS": ".sensing.variations", "variation_named": ".sensing.variations",
+    "ReadingVariation": ".sensing.variations",
     "read_sensor_csv": ".sensorfile", "write_sensor_csv": ".sensorfile",
     "ReplaySource": ".devices.sources",
     "routine_motion": ".calibration.routine", "calibrate": ".calibration.solver",

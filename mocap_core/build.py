@@ -18,9 +18,10 @@ Per take, in the order of the sorted inputs:
 3. The pose ``motion.resample(fps).pose_vectors(joint_names)``.
 4. Outliers in ``c`` are replaced by ``cleaning.clean_outliers``; the count is kept in
    ``metadata["takes"][i]["outliers_replaced"]``.
-5. With ``copies``, the take's poses and root positions are read ``copies`` more times through a
-   strapping moved a little (:func:`~.copies.simulate_copy`, seeds :func:`~.copies.copy_seed`),
-   kept in ``Database.copies`` (how in ``metadata["simulation"]["copies"]``).
+5. With ``copies``, the take's poses and root positions are read ``copies`` more times through
+   other straps (moved a little, then along the bones) and other bandwidths
+   (:func:`~.copies.simulate_copy`, seeds :func:`~.copies.copy_seed`), kept in
+   ``Database.copies`` (how in ``metadata["simulation"]["copies"]``).
 6. The subject's leg length (thigh plus shin of the take's own skeleton, m:
    :func:`~.leg_ik.leg_length`) is kept in ``metadata["takes"][i]["leg_length_m"]``: root
    motion is learned in leg lengths (:mod:`.root_features`), so subjects of any size mix.
@@ -34,7 +35,8 @@ import numpy as np
 from . import limits
 from .bvh import read_bvh
 from .cleaning import clean_outliers
-from .copies import COPY_ANGLE_DEG, COPY_OFFSET_M, COPY_SEED, copy_seed, simulate_copy
+from .copies import (COPY_ANGLE_DEG, COPY_BANDWIDTHS, COPY_OFFSET_M, COPY_SEED,
+                     COPY_STRAP_RANGE, copy_seed, simulate_copy)
 from .data import action_of, take_stem
 from .database import Database
 from .errors import DatabaseError, MocapError
@@ -251,7 +253,8 @@ def _take_copies(path, recipe, index, part):
     try:
         for k in range(recipe.copies):
             copies[k] = simulate_copy(recipe.skeleton, recipe.joint_names, q, root, recipe.layout,
-                                      recipe.fps, copy_seed(recipe.seed, k, index, recipe.n_takes))
+                                      recipe.fps, copy_seed(recipe.seed, k, index, recipe.n_takes),
+                                      copy=k)
     except MocapError as error:
         raise DatabaseError(f"{path}: {error}") from error
     return copies
@@ -339,6 +342,8 @@ def _assemble(parts, takes_meta, files, recipe):
     if recipe.copies:
         simulation["copies"] = {"count": recipe.copies, "offset_m": COPY_OFFSET_M,
                                 "angle_deg": COPY_ANGLE_DEG,
+                                "strap_range": list(COPY_STRAP_RANGE),
+                                "bandwidths": [dict(b) for b in COPY_BANDWIDTHS],
                                 "seed": f"{COPY_SEED} + seed + copy * takes + take index"}
     metadata = {"sources": [str(path) for path in files], "takes": takes_meta,
                 "simulation": simulation}

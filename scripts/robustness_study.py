@@ -1,188 +1,161 @@
-"""The README's robustness table: how much a model has learned its own simulator.
+"""The robustness table of a model: its body error on readings as other devices would give them.
 
 Usage::
 
-    python scripts/robustness_study.py [--method parts] [--split test|validation] [--seeds 3]
-                                       [--training ideal randomized] [--ranges R.json ...]
-                                       [--out DIR] [--json OUT.json]
+    python scripts/robustness_study.py --model MODEL.npz [--model MODEL2.npz ...]
+                                       [--split validation|test]
+                                       [--seeds 3] [--first-seed 2001] [--offline]
+                                       [--rows ideal nolp120 ...] [--jobs 1] [--json OUT.json]
 
-For each training simulation (``ideal``: the project's own; ``randomized``: the randomized
-simulation, once per ``--ranges`` file, each overriding the default ranges), the method (any
-registered one; default the default method) is trained with its defaults on a database of the
-split's training takes (``--split test``: train + validation, the final figures;
-``--split validation``: train only, for choosing ranges: ranges are never tuned on the test
-takes), simulated with seed 0 (take i with seed i). Every model is then evaluated in one pass
-on the same held-out takes (the split's test or validation takes) and seeds (1001, 1002, ...;
-every mounting moved 3 cm and turned 5 deg per seed, as ``evaluate`` does), read by
+Every model is evaluated on the held-out takes of ``--split`` (``validation``: the 9 validation
+takes, for a model trained on the training takes; ``test``: the 14 test takes, for one trained
+on training and validation), each take read with seeds ``--first-seed``, ``+1``, ... (every
+mounting moved 3 cm and turned 5 deg per seed, as ``evaluate`` does; default 2001.. on
+validation, 1001.. on test) by each row's simulation:
 
-- ``own``: the project's own simulation (``evaluate``'s default), and
-- ``other``: another plausible simulation that no training uses
-  (``mocap_core/sensing/other.py``: other strap positions, a smoothing spline's
-  second derivative instead of the low-pass, another device response, noise and report
-  model).
+- the project's simulations (``mocap_core.sensing.catalogue``): ``ideal`` (what training uses,
+  the reference of every ratio), ``randomized`` and ``other``;
+- the variations of the ideal simulation (``mocap_core.sensing.variations.VARIATIONS``): the
+  bandwidth (no low-pass, differences at 120 or 60 Hz, three-point differences), the strap
+  position (20, 50, 85 % of the bone), the noise (0, 0.02, 0.05 g), the quantization (none,
+  8 bits) and one combination.
 
-Figures: body angle error (mean joint angle error without the root, pooled over the takes'
-frames, mean over seeds), its ratio to the mean pose's (the mean pose of the training poses),
-and per action. The target (issue 9): with the randomized training, readings of the other
-simulation cost at most 8 % more body error than the project's own simulation. Exit status 0
-when it holds for every randomized training, 1 otherwise (2 for bad input).
-
-Databases are cached in ``DIR`` (default ``evaluation/robustness/``) by split, simulation and
-ranges, so screening ranges reruns only what changed.
+The takes are solved as Live does (causal, ``evaluate --causal``), or with ``--offline`` as a
+recorded take is (``evaluate``'s default). Printed: per row and model the body angle error
+(deg, mean over seeds, ± their spread) and its ratio to the model's ``ideal`` row; with
+several models, also each model's ideal error relative to the first's. The target (issue 24):
+every row at most :data:`TARGET_RATIO` times ``ideal``. Exit status 0 when every model meets it
+on every row, 1 otherwise (2 for bad input).
 """
 
 import argparse
-import hashlib
 import json
 import sys
 from pathlib import Path
 
-TRAINING_PARTS = {"test": ("train", "validation"), "validation": ("train",)}
-DATABASE_SEED = 0
-TESTS = (("own", "ideal"), ("other", "other"))
+#: Every row at most this times the ideal reading's body error (issue 24).
 TARGET_RATIO = 1.08
+#: The project's simulations, the first of them the reference.
+SIMULATION_ROWS = ("ideal", "randomized", "other")
+#: The first simulation seed by split (validation: the tuning seeds, never the test's).
+FIRST_SEEDS = {"validation": 2001, "test": 1001}
 
 
-def training_database(split, simulation, folder):
-    """The training database of ``split`` built by ``simulation`` (cached in ``folder``)."""
-    from mocap_core import DEFAULT_COPIES, build_database, load_database, split_take_paths
+def rows_of(names):
+    """``[(name, label, simulation)]`` of the row ``names`` (None: every row)."""
+    from mocap_core import VARIATIONS, MocapError, simulation_named, variation_named
 
-    settings = json.dumps({**simulation.describe(), "copies": DEFAULT_COPIES}, sort_keys=True)
-    key = hashlib.sha256(settings.encode()).hexdigest()[:10]
-    path = folder / f"database-{split}-{simulation.name}-{key}.npz"
-    if path.is_file():
-        return load_database(path), path
-    database = build_database(split_take_paths(TRAINING_PARTS[split]), seed=DATABASE_SEED,
-                              simulation=simulation, progress=True, copies=DEFAULT_COPIES)
-    database.save(path)
-    return database, path
-
-
-def load_ranges(path):
-    """The randomization ranges of the JSON file ``path``."""
-    from mocap_core import MocapError, Ranges, parse_json, read_text
-
-    return Ranges.from_dict(parse_json(read_text(path, MocapError, "the ranges"), str(path),
-                                       MocapError), str(path))
-
-
-def training_simulations(args):
-    """``[(label, simulation)]``: every ``--training`` simulation; ``randomized`` once per
-    ``--ranges`` file (labelled ``randomized (stem)``), or with the default ranges."""
-    from mocap_core import simulation_named
-
-    simulations = []
-    for name in args.training:
-        if name == "randomized" and args.ranges:
-            simulations += [(f"randomized ({path.stem})",
-                             simulation_named(name, load_ranges(path))) for path in args.ranges]
+    known = list(SIMULATION_ROWS) + [variation.name for variation in VARIATIONS]
+    names = known if names is None else names
+    if "ideal" not in names:
+        names = ["ideal"] + list(names)
+    rows = []
+    for name in names:
+        if name in SIMULATION_ROWS:
+            rows.append((name, f"{name} simulation", simulation_named(name)))
+        elif name in known:
+            variation = variation_named(name)
+            rows.append((name, variation.label, variation))
         else:
-            simulations.append((name, simulation_named(name)))
-    return simulations
+            raise MocapError(f"--rows: unknown row {name!r} (known: {', '.join(known)})")
+    return rows
 
 
-def measure(args):
-    """Train and evaluate -> ``{"rows": {training: {test: report}}, "mean": report, ...}``.
-    Every model is evaluated in one pass per test simulation, so each take's readings are
-    simulated once for all of them."""
-    from mocap_core import (MEAN_METHOD, evaluate_packages, fit_package, load_test_takes,
-                            simulation_named, simulation_seeds, split_take_paths)
+def measure(packages, rows, split, seeds, causal, jobs):
+    """``{row name: [report per package]}``: every model evaluated on the split's held-out
+    takes read by each row's simulation (one pass per row: each take's readings simulated once
+    for every model)."""
+    from mocap_core import evaluate_packages, load_test_takes, split_take_paths
 
-    args.out.mkdir(parents=True, exist_ok=True)
-    simulations = training_simulations(args)
-    packages, mean = [], None
-    for label, simulation in simulations:
-        database, path = training_database(args.split, simulation, args.out)
-        print(f"{label}: {path} ({database.n_takes} takes, {database.n_frames} frames)",
-              file=sys.stderr, flush=True)
-        packages.append(fit_package(args.method, database, source=path.name))
-        if mean is None:
-            mean = fit_package(MEAN_METHOD, database, source=path.name)
-    takes = load_test_takes(split_take_paths((args.split,)))
-    seeds = simulation_seeds(args.seeds)
-    rows = {label: {} for label, _ in simulations}
-    for test_label, test in TESTS:
-        reports = evaluate_packages(packages + [mean], takes, seeds, progress=True,
-                                    simulation=simulation_named(test)).reports
-        for (label, _), report in zip(simulations, reports):
-            rows[label][test_label] = report
-        mean_report = reports[-1]
-    return {"rows": rows, "mean": mean_report, "takes": [take.name for take in takes],
-            "seeds": list(seeds),
-            "ranges": {label: simulation.describe().get("ranges")
-                       for label, simulation in simulations}}
+    takes = load_test_takes(split_take_paths((split,)))
+    figures = {}
+    for name, label, simulation in rows:
+        reports = evaluate_packages(packages, takes, seeds, simulation=simulation,
+                                    causal=causal, jobs=jobs).reports
+        figures[name] = reports
+        cells = ", ".join(f"{body(report):.2f}" for report in reports)
+        print(f"{label}: {cells}", file=sys.stderr, flush=True)
+    return figures, [take.name for take in takes]
 
 
 def body(report):
+    """The report's body angle error (deg)."""
     return report["joint_angle_deg_body"]
 
 
-def markdown(result, args):
-    """The Markdown tables of the study: overall, then per action."""
-    mean = body(result["mean"])
-    lines = [f"Method {args.method}, trained on the {args.split} split's training takes; "
-             f"held-out takes {', '.join(result['takes'])}; seeds "
-             f"{', '.join(str(s) for s in result['seeds'])}; body angle error (deg), mean "
-             "over seeds (± std), and its ratio to the mean pose's.", "",
-             "| training simulation | own simulation | / mean pose | other simulation | "
-             "/ mean pose | other / own |", "|---|---|---|---|---|---|"]
-    for name, tests in result["rows"].items():
-        own, other = tests["own"], tests["other"]
-        lines.append(f"| {name} | {_with_spread(own)} | {body(own) / mean:.3f} | "
-                     f"{_with_spread(other)} | {body(other) / mean:.3f} | "
-                     f"{body(other) / body(own):.3f} |")
-    lines.append(f"| (the mean pose, for reference) | {mean:.2f} | 1 | {mean:.2f} | 1 | |")
-    actions = list(result["mean"]["per_action"])
-    lines += ["", "Body angle error (deg) by action:", "",
-              "| training simulation | test simulation | " + " | ".join(actions) + " |",
-              "|---|---|" + "---|" * len(actions)]
-    for name, tests in result["rows"].items():
-        for label, report in tests.items():
-            cells = " | ".join(f"{report['per_action'][a]['joint_angle_deg_body']:.2f}"
-                               for a in actions)
-            lines.append(f"| {name} | {label} | {cells} |")
-    cells = " | ".join(f"{result['mean']['per_action'][a]['joint_angle_deg_body']:.2f}"
-                       for a in actions)
-    lines.append(f"| (the mean pose) | | {cells} |")
+def ratios(figures):
+    """``{row: [ratio to the model's ideal row per model]}``."""
+    ideal = [body(report) for report in figures["ideal"]]
+    return {name: [body(report) / reference for report, reference in zip(reports, ideal)]
+            for name, reports in figures.items()}
+
+
+def markdown(figures, rows, labels):
+    """The Markdown table: a row per simulation, per model its error and ratio to ideal."""
+    by_row = ratios(figures)
+    head = "| readings | " + " | ".join(f"{label} (deg) | × ideal" for label in labels) + " |"
+    lines = [head, "|---|" + "---|---|" * len(labels)]
+    for name, label, _ in rows:
+        cells = " | ".join(f"{body(report):.2f} ± {report['spread']['joint_angle_deg_body']:.2f}"
+                           f" | {ratio:.3f}"
+                           for report, ratio in zip(figures[name], by_row[name]))
+        lines.append(f"| {label} | {cells} |")
+    worst = [max(by_row[name][m] for name, _, _ in rows) for m in range(len(labels))]
+    lines.append("| **worst row** | " + " | ".join(f" | **{w:.3f}**" for w in worst) + " |")
+    if len(labels) > 1:
+        first = body(figures["ideal"][0])
+        lines += ["", "Ideal reading against the first model's: " + ", ".join(
+            f"{label} {body(report) / first:.3f}"
+            for label, report in zip(labels, figures["ideal"]))]
     return "\n".join(lines)
 
 
-def _with_spread(report):
-    spread = report["spread"]["joint_angle_deg_body"]
-    return f"{body(report):.2f} ± {spread:.2f}"
-
-
 def main(argv=None):
-    from mocap_core import (DEFAULT_METHOD, METHODS, TRAINING_SIMULATIONS, check_outputs,
-                            write_text)
+    from mocap_core import check_outputs, load_model, write_text
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--method", default=DEFAULT_METHOD, choices=list(METHODS))
-    parser.add_argument("--split", choices=sorted(TRAINING_PARTS), default="test")
-    parser.add_argument("--seeds", type=int, default=3, help="simulation seeds 1001..1000+N")
-    parser.add_argument("--training", nargs="+", choices=TRAINING_SIMULATIONS,
-                        default=["ideal", "randomized"], help="training simulations to compare")
-    parser.add_argument("--ranges", type=Path, nargs="+", metavar="RANGES.json",
-                        help="randomization ranges to compare (JSON objects; missing keys "
-                             "keep the defaults of mocap_core.sensing.randomized.Ranges)")
-    parser.add_argument("--out", type=Path, default=Path("evaluation/robustness"))
+    parser.add_argument("--model", dest="models", type=Path, action="append", required=True,
+                        metavar="MODEL.npz", help="a model file (repeat for several)")
+    parser.add_argument("--split", choices=sorted(FIRST_SEEDS), default="validation",
+                        help="the held-out takes (default: validation)")
+    parser.add_argument("--seeds", type=int, default=3, help="simulation seeds per take")
+    parser.add_argument("--first-seed", type=int, help="the first simulation seed (default: "
+                        "2001 on validation, 1001 on test)")
+    parser.add_argument("--offline", action="store_true",
+                        help="solve the takes as recorded takes (default: as Live)")
+    parser.add_argument("--rows", nargs="+", help="the rows to measure (default: all; ideal "
+                        "is always measured)")
+    parser.add_argument("--jobs", type=int, default=1, help="local processes (default: 1)")
     parser.add_argument("--json", type=Path, help="also write the figures as JSON")
     parser.add_argument("--force", action="store_true", help="overwrite the --json file")
     args = parser.parse_args(argv)
-    check_outputs([args.json], args.ranges or [], args.force)
-    result = measure(args)
-    print(markdown(result, args))
+    if args.seeds < 1:
+        parser.error("--seeds: at least 1")
+    check_outputs([args.json], args.models, args.force)
+    rows = rows_of(args.rows)
+    packages = [load_model(path) for path in args.models]
+    first = FIRST_SEEDS[args.split] if args.first_seed is None else args.first_seed
+    seeds = list(range(first, first + args.seeds))
+    figures, takes = measure(packages, rows, args.split, seeds, not args.offline, args.jobs)
+    labels = [path.stem for path in args.models]
+    print(f"Held-out takes ({args.split}): {', '.join(takes)}; seeds "
+          f"{', '.join(map(str, seeds))}; solved {'offline' if args.offline else 'as Live'}; "
+          "body angle error (deg), mean over seeds ± their spread, and its ratio to the "
+          "ideal reading's.\n")
+    print(markdown(figures, rows, labels))
+    worst = [max(values) for values in zip(*ratios(figures).values())]
+    for label, value in zip(labels, worst):
+        verdict = "met" if value <= TARGET_RATIO else "NOT met"
+        print(f"\n{label}: worst row {value:.3f} x ideal (target <= {TARGET_RATIO:.2f}): "
+              f"{verdict}")
     if args.json is not None:
-        write_text(args.json, json.dumps({"method": args.method, "split": args.split,
-                                          **result}, indent=2) + "\n")
-    met = True
-    for label, tests in result["rows"].items():
-        if label.startswith("randomized"):
-            ratio = body(tests["other"]) / body(tests["own"])
-            met = met and ratio <= TARGET_RATIO
-            print(f"\n{label} training: other / own simulation = {ratio:.3f} (target <= "
-                  f"{TARGET_RATIO:.2f}): {'met' if ratio <= TARGET_RATIO else 'NOT met'}")
-    return 0 if met else 1
+        write_text(args.json, json.dumps({
+            "models": [str(path) for path in args.models], "split": args.split,
+            "seeds": seeds, "solve": "offline" if args.offline else "causal", "takes": takes,
+            "rows": {name: {"label": label, "body_deg": [body(r) for r in figures[name]],
+                            "ratio": ratios(figures)[name]}
+                     for name, label, _ in rows}}, indent=2) + "\n")
+    return 0 if max(worst) <= TARGET_RATIO else 1
 
 
 if __name__ == "__main__":

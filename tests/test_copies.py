@@ -29,7 +29,7 @@ def test_each_copy_is_the_takes_poses_read_through_a_moved_strapping(database):
             rows = database.take_slice(i)
             expected = simulate_copy(database.skeleton, database.joint_names, database.q[rows],
                                      database.root_position[rows], database.layout, database.fps,
-                                     copy_seed(database.seed, k, i, database.n_takes))
+                                     copy_seed(database.seed, k, i, database.n_takes), copy=k)
             np.testing.assert_array_equal(database.copies[k, rows], expected)
     # other readings than the database's own, of the same motion: about as strong
     assert not np.array_equal(database.copies[0], database.c)

@@ -24,7 +24,7 @@ def assert_refused(result, message):
     ("tune_methods.py", "--cache", "train-db.npz"),  # a cached training database
     ("bench_training.py", "--work", "bench_training_db.npz"),  # the benchmark database
     ("calibration_study.py", "--model", "model.npz"),
-    ("robustness_study.py", "--ranges", "ranges.json"),
+    ("robustness_study.py", "--model", "model.npz"),
 ])
 def test_a_result_never_replaces_an_input(tmp_path, script, option, name):
     source = tmp_path / name

@@ -43,6 +43,9 @@ class Estimator(Parameterized):
     #: Parameters that model files of earlier releases carry, gone since, that changed nothing a
     #: fitted model does (training-only): dropped when a model file is read.
     retired_params = ()
+    #: ``{name: value}``: parameters added since model files of earlier releases were written,
+    #: with the value that meant what those files do (used when a file lacks the parameter).
+    added_params = {}
 
     # -------------------------------------------------------------------------- fitting
     def fit(self, data):
@@ -121,9 +124,10 @@ class Estimator(Parameterized):
         """A fitted model from :meth:`to_arrays` output, :meth:`get_params` output and its
         :class:`ModelContext`. Parameters are checked first, then every array against its
         declaration: :class:`ParamError`, :class:`ArrayError` (ValueError) or TypeError (an
-        unknown parameter) name the field. :attr:`retired_params` are dropped."""
-        params = {name: value for name, value in params.items()
-                  if name not in cls.retired_params}
+        unknown parameter) name the field. :attr:`retired_params` are dropped; an
+        :attr:`added_params` parameter the file lacks takes the value it meant there."""
+        params = {**cls.added_params, **{name: value for name, value in params.items()
+                                         if name not in cls.retired_params}}
         missing = [name for name in cls.param_names() if name not in params]
         if missing:
             raise ParamError(missing[0], "missing")

@@ -2,7 +2,9 @@
 
 An accelerometer strapped to a segment reads the specific force in its own frame: gravity's
 direction (the segment's tilt, slowly varying) plus the segment's own acceleration (fast). Heading
-is unobservable. Per sensor and frame the features are
+is unobservable. The readings first go through the model's input stage (:mod:`.input_stage`: a
+causal low-pass that brings them to the bandwidth the model was trained on; none if the model
+has none). Per sensor and frame the features are
 
 - ``tilt = g_lp / |g_lp|`` (3 numbers): the direction of the causally low-passed reading
   ``g_lp`` (2nd-order Butterworth, ``cutoff_hz`` ~3 Hz), i.e. gravity in the sensor frame;
@@ -60,14 +62,16 @@ class FeatureExtractor:
     unit tilt vector; ``raw_scale``: weight of the standardized reading (0: left out), which needs
     ``channel_mean`` and ``channel_scale`` ``(3 S,)`` g (the model's standardization);
     ``window``: span of the feature window, s (>= 0); ``stride``: time between its entries, s;
-    :func:`window_frames` turns them into ``entries`` and ``stride_frames`` at ``fps``.
+    :func:`window_frames` turns them into ``entries`` and ``stride_frames`` at ``fps``;
+    ``input_stage``: the model's :class:`~.input_stage.InputStage` the cleaned readings go
+    through before any feature (None: none), so every feature below reads its output.
     Features of one frame: ``6 S`` numbers for S sensors (all tilts, then all dynamics), ``9 S``
     with the raw part (then the standardized readings); a window: ``entries`` of those, current
     frame first.
     """
 
     def __init__(self, fps, cutoff_hz=3.0, dynamic_scale=1.0, window=0.1, stride=1 / 30,
-                 raw_scale=0.0, channel_mean=None, channel_scale=None):
+                 raw_scale=0.0, channel_mean=None, channel_scale=None, input_stage=None):
         if not (window >= 0 and stride > 0):
             raise ValueError(f"window must be >= 0 s and stride > 0 s, got {window} and "
                              f"{stride}")
@@ -81,6 +85,7 @@ class FeatureExtractor:
         self.channel_mean = None if channel_mean is None else np.asarray(channel_mean, float)
         self.channel_scale = None if channel_scale is None else np.asarray(channel_scale, float)
         self.b, self.a = butterworth_lowpass(self.cutoff_hz, self.fps)
+        self.input_stage = input_stage
 
     def n_features(self, n_channels):
         """Length of a feature window for ``n_channels`` (= 3 S) sensor channels."""
@@ -95,7 +100,7 @@ class FeatureExtractor:
         c = _as_frames(c)
         out = np.empty((c.shape[0], self.n_features(c.shape[1]) // self.entries))
         for start, stop in take_ranges(c.shape[0], takes):
-            cleaned, low = FilterState(self.b, self.a).steps(c[start:stop])
+            cleaned, low = self.filter_state().steps(c[start:stop])
             out[start:stop] = self.features_of(cleaned, low)
         return out
 
@@ -109,14 +114,26 @@ class FeatureExtractor:
         rows = window_rows(len(frames), takes, self.entries, self.stride_frames)
         return frames[rows].reshape(len(frames), -1)
 
+    def filter_state(self):
+        """A new :class:`FilterState` of one take's frames: cleaned, through the input stage,
+        low-passed at ``cutoff_hz``."""
+        return FilterState(self.b, self.a, self.input_stage)
+
+    def prepared(self, cleaned):
+        """A whole take's cleaned readings ``(n, C)`` g through the input stage (as they are
+        without one) by :func:`lowpass_take`: what :class:`FilterState` gives, within
+        rounding."""
+        return cleaned if self.input_stage is None else self.input_stage.take(cleaned)
+
     def stream(self):
         """A new streaming extractor (:class:`FeatureStream`) with this extractor's parameters."""
         return FeatureStream(self)
 
     def take_windows(self, cleaned, low):
         """The feature windows ``(n, n_features(3 S)) float64`` of one whole take from its
-        cleaned readings and their causal low-pass ``(n, 3 S)`` (:func:`lowpass_take`): what
-        :meth:`transform` gives, within rounding (the offline solve's features)."""
+        cleaned readings through the input stage (:meth:`prepared`) and their causal low-pass
+        ``(n, 3 S)`` (:func:`lowpass_take`): what :meth:`transform` gives, within rounding (the
+        offline solve's features)."""
         frames = self.features_of(cleaned, low)
         rows = window_rows(len(frames), None, self.entries, self.stride_frames)
         return frames[rows].reshape(len(frames), -1)
@@ -151,8 +168,8 @@ class LookaheadExtractor(FeatureExtractor):
         c = _as_frames(c)
         out = np.empty((len(c), self.n_features(c.shape[1])))
         for start, stop in take_ranges(len(c), takes):
-            cleaned = cleaned_readings(c[start:stop])
-            out[start:stop] = self.take_windows(cleaned, lowpass_take(self.b, self.a, cleaned))
+            readings = self.prepared(cleaned_readings(c[start:stop]))
+            out[start:stop] = self.take_windows(readings, lowpass_take(self.b, self.a, readings))
         return out
 
     def take_windows(self, cleaned, low):
@@ -229,25 +246,20 @@ def cleaned_readings(c, last=None):
     return np.take_along_axis(filled, source, axis=0)[1:]
 
 
-class FilterState:
-    """The causal low-pass of one sensor frame stream (direct form II transposed), all channels.
-
-    Non-finite readings (a sensor not heard from yet) are replaced by the channel's previous
-    finite reading (0 g before the first). The first reading starts the filter at rest on it.
-    """
+class Biquad:
+    """A causal second-order filter ``(b (3,), a (3,))`` over frames of any number of channels
+    (direct form II transposed), started at rest on its first input; frame by frame or a block
+    at a time, the same numbers (one recursion)."""
 
     def __init__(self, b, a):
         self.b = b
         self.a = a
         self.z = None
-        self.last = None
 
-    def steps(self, c):
-        """``(cleaned (n, C), low-passed (n, C))`` float64 g of the next readings ``c (n, C)``
-        g; ``self.last`` is the last cleaned reading."""
-        x = self._cleaned(np.asarray(c, dtype=np.float64))
+    def run(self, x):
+        """The filter's output ``(n, C) float64`` of the next inputs ``x (n, C)`` float64."""
         if len(x) == 0:
-            return x, x.copy()
+            return x.copy()
         b, a = self.b, self.a
         if self.z is None:
             self.z = ((b[1] + b[2] - a[1] - a[2]) * x[0], (b[2] - a[2]) * x[0])
@@ -260,7 +272,31 @@ class FilterState:
             z1 = by2[t] - a[2] * y
             out[t] = y
         self.z = (z0, z1)
-        return x, out
+        return out
+
+
+class FilterState:
+    """The causal filters of one sensor frame stream, all channels: the readings cleaned, through
+    the ``input_stage`` (:class:`~.input_stage.InputStage`, None: none), and low-passed ``(b,
+    a)``.
+
+    Non-finite readings (a sensor not heard from yet) are replaced by the channel's previous
+    finite reading (0 g before the first). The first reading starts each filter at rest on it.
+    """
+
+    def __init__(self, b, a, input_stage=None):
+        self.low = Biquad(b, a)
+        self.input = None if input_stage is None else input_stage.filter()
+        self.last = None
+
+    def steps(self, c):
+        """``(readings (n, C), low-passed (n, C))`` float64 g of the next readings ``c (n, C)``
+        g: ``readings`` cleaned and through the input stage; ``self.last`` is the last cleaned
+        reading."""
+        x = self._cleaned(np.asarray(c, dtype=np.float64))
+        if self.input is not None:
+            x = self.input.run(x)
+        return x, self.low.run(x)
 
     def _cleaned(self, x):
         """``x (n, C)`` cleaned (:func:`cleaned_readings`, ``self.last`` before the first
@@ -280,7 +316,7 @@ class FeatureStream:
 
     def reset(self):
         """Forget the history: the next frame starts a new take."""
-        self._filter = FilterState(self.extractor.b, self.extractor.a)
+        self._filter = self.extractor.filter_state()
         self._window = WindowBuffer(self.extractor.entries, self.extractor.stride_frames)
 
     def step(self, c):

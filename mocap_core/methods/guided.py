@@ -3,8 +3,9 @@
 Per frame, causally:
 
 1. a causal window of the sensor features (:mod:`.features`: tilt, dynamic residual,
-   standardized reading; entries ``stride`` seconds apart over ``window`` seconds) goes through
-   the two-stage network ensemble of :mod:`.learned` (positions, then rotations): a pose
+   standardized reading, all of the readings through the input stage :mod:`.input_stage`, as
+   the matcher's; entries ``stride`` seconds apart over ``window`` seconds) goes through the
+   two-stage network ensemble of :mod:`.learned` (positions, then rotations): a pose
    ``lead`` seconds ahead, with the root's heading removed (accelerometers cannot see heading);
 2. that pose is the *prior* of the part-based matcher (:mod:`.parts`: the trunk on every
    sensor, the legs on the leg sensors): each candidate's cost gets ``prior_weight`` (per rad)
@@ -16,14 +17,14 @@ Per frame, causally:
    exponential filter (``smoothing`` half-life, ``smoothing_passes``), renormalized.
 
 The network is trained in ``fit`` through scikit-learn on the database's readings and on the
-simulated copies of them it holds (:mod:`~mocap_core.copies`: the database's own poses read
-again through mounts perturbed as the evaluation perturbs held-out takes'; ``build-db --copies``),
-its joints in the skeleton's order (so the database's joint order changes nothing). Runtime
-numpy only; the feature windows, the network's poses and the matchers' fresh neighbours of a
-block of frames are computed at once (:meth:`GuidedSynthesizer.frame_terms`), the pools, blends
-and filter frame by frame: ``run`` gives bit for bit what ``step`` gives. Offline the network is
-:meth:`GuidedSynthesizer.offload`: ``run`` computes the next chunk's poses in a second thread
-while this one works through the current chunk.
+simulated copies of them it holds (:mod:`~mocap_core.copies`: the database's own poses read again
+through other straps, along the bones and perturbed as the evaluation perturbs held-out takes', and
+at two bandwidths; ``build-db --copies``), its joints in the skeleton's order (so the database's
+joint order changes nothing). Runtime numpy only; the feature windows, the network's poses and the
+matchers' fresh neighbours of a block of frames are computed at once
+(:meth:`GuidedSynthesizer.frame_terms`), the pools, blends and filter frame by frame: ``run`` gives
+bit for bit what ``step`` gives. Offline the network is :meth:`GuidedSynthesizer.offload`: ``run``
+computes the next chunk's poses in a second thread while this one works through the current chunk.
 
 Measured with ``scripts/tune_methods.py`` (seeds 2001-2003; body angle error, deg): on the
 validation takes 12.15 (``parts`` 13.62, the mean pose 22.45: 0.54 of it), in 5-fold
@@ -44,6 +45,7 @@ from .estimator import Estimator
 from .numeric import columns_of, frames_of, standardization
 from .params import nested_params, param
 from .features import FeatureExtractor, LookaheadExtractor, take_ranges
+from .input_stage import INPUT_LOWPASS, INPUT_LOWPASS_HZ, InputStage
 from .learned import PoseNetwork, fit_stage, stacked, stage_arrays
 from .matching import SMOOTHING, SMOOTHING_PASSES, STRIDE, WINDOW
 from .parts import PartsModel, PartsSynthesizer
@@ -72,7 +74,9 @@ class GuidedModel(Estimator):
     trained ``epochs`` passes in mini-batches of ``batch`` frames with Adam at
     ``learning_rate``, L2 penalty ``alpha``, on the readings and the database's simulated copies,
     stage 2 seeing the true positions plus ``position_noise`` (m) of Gaussian noise; random
-    states from ``seed``. Window: ``window`` (s) and ``stride`` (s); ``lead`` (s): how far ahead
+    states from ``seed``. ``input_lowpass_hz`` (Hz): the cutoff of the input stage
+    (:mod:`.input_stage`) every reading of the networks and the matcher goes through (None:
+    none). Window: ``window`` (s) and ``stride`` (s); ``lead`` (s): how far ahead
     the network's pose is. ``prior_weight`` (per rad), ``network_weight`` (0..1),
     ``smoothing`` (half-life, s) and ``smoothing_passes``: see the module docstring;
     ``parts_params``: :class:`~.parts.PartsModel` parameters of the matcher.
@@ -94,6 +98,7 @@ class GuidedModel(Estimator):
     alpha: float = param(1e-4, float, 0.0, 100.0, help="L2 penalty of the network weights")
     position_noise: float = param(0.05, float, 0.0, 10.0, unit="m",
                                   help="noise on the positions stage 2 is trained on")
+    input_lowpass_hz: float = param(INPUT_LOWPASS_HZ, declaration=INPUT_LOWPASS)
     window: float = param(8 / 60, declaration=WINDOW)
     stride: float = param(1 / 30, declaration=STRIDE)
     lead: float = param(0.05, float, 0.0, 10.0, unit="s", help="how far ahead the network's "
@@ -117,6 +122,9 @@ class GuidedModel(Estimator):
     #: ``augment``, the copies earlier releases simulated in ``fit`` (the database holds them
     #: now): it changed nothing a fitted model does, so model files that carry it load.
     retired_params = ("augment",)
+    #: Files written before the input stage had none (their networks and matchers read the
+    #: readings as they came).
+    added_params = {"input_lowpass_hz": None}
     arrays = {**STANDARDIZATION, "root_joint": Array("int64", (1,)),
               **stage_arrays("pos", "D", "Q"), **stage_arrays("rot", "E", "P"),
               **stage_arrays(AHEAD_PREFIX + "pos", "A", "Q", members="N"),
@@ -126,14 +134,28 @@ class GuidedModel(Estimator):
         """The network's :class:`~.features.FeatureExtractor` of this fitted model."""
         return FeatureExtractor(fps=self.fps_, window=self.window, stride=self.stride,
                                 channel_mean=self.c_mean_, channel_scale=self.c_scale_,
-                                **FEATURES)
+                                input_stage=self.input_stage(), **FEATURES)
 
     def lookahead_extractor(self):
         """The look-ahead network's :class:`~.features.LookaheadExtractor` of this fitted
         model."""
         return LookaheadExtractor(fps=self.fps_, reach=self.ahead_reach, stride=self.ahead_stride,
                                   channel_mean=self.c_mean_, channel_scale=self.c_scale_,
-                                  **FEATURES)
+                                  input_stage=self.input_stage(), **FEATURES)
+
+    def input_stage(self):
+        """The :class:`~.input_stage.InputStage` of this fitted model's readings (None: none),
+        the same for its networks and its matcher."""
+        return InputStage.of(self.input_lowpass_hz, self.fps_)
+
+    def parts_model(self):
+        """The unfitted matcher: a :class:`~.parts.PartsModel` of ``parts_params`` whose trunk
+        and limb models read through this model's input stage (``input_lowpass_hz``, unless
+        ``parts_params`` give them their own)."""
+        params = dict(self.parts_params or {})
+        for key in ("body_params", "limb_params"):
+            params[key] = {"input_lowpass_hz": self.input_lowpass_hz, **(params.get(key) or {})}
+        return PartsModel(**params)
 
     # -------------------------------------------------------------------------- fitting
     def _fit(self, data):
@@ -144,7 +166,7 @@ class GuidedModel(Estimator):
             raise ValueError("guided trains on a motion database (the skeleton of its takes poses "
                              "the network's position targets), not on bare arrays")
         skeleton = data.skeleton
-        self.parts_ = PartsModel(**(self.parts_params or {})).fit(data)
+        self.parts_ = self.parts_model().fit(data)
         self.c_mean_, self.c_scale_ = standardization(data.c)
         skeleton_joints = skeleton.subset_indices(self.joint_names_)
         order = np.argsort(skeleton_joints, kind="stable")  # the network's joint order
@@ -277,7 +299,7 @@ class GuidedModel(Estimator):
 
     def _load_arrays(self, arrays):
         super()._load_arrays(arrays)
-        params = PartsModel(**(self.parts_params or {})).get_params()
+        params = self.parts_model().get_params()
         try:
             self.parts_ = PartsModel.from_arrays(prefixed(arrays, PARTS_PREFIX), params,
                                                  self.context)

@@ -57,6 +57,7 @@ from .estimator import Estimator
 from .numeric import columns_of, frames_of, per_frame_factor, rowwise_matmul, standardization
 from .params import Param, param
 from .features import FeatureExtractor, take_ranges
+from .input_stage import INPUT_LOWPASS, InputStage
 from .neighbours import (ListIndex, NeighbourIndex, cached_index, check_lists, coarse_lists,
                          squared_distances_of)
 from .synthesis import FilteredSearchSynthesizer
@@ -91,8 +92,9 @@ class MotionMatchingModel(Estimator):
 
     Feature parameters (see :class:`~mocap_core.methods.features.FeatureExtractor`):
     ``cutoff_hz`` (Hz), ``dynamic_scale`` (per g), ``raw_scale`` (weight of the standardized
-    reading), ``window`` (span, s), ``stride`` (s); ``n_components``: PCA dimensions of a window
-    (``None``: no projection).
+    reading), ``window`` (span, s), ``stride`` (s); ``input_lowpass_hz``: the cutoff (Hz) of
+    the input stage (:mod:`~.input_stage`; None: readings as they come); ``n_components``: PCA
+    dimensions of a window (``None``: no projection).
     Matching: ``n_candidates`` kept, ``n_fresh`` nearest neighbours added per frame,
     ``n_blend`` poses blended, ``decay`` (half-life of the weights, s) and ``horizon`` (s) of the
     trajectory cost, ``lead`` (s) ahead in the database for the blended poses; ``smoothing``
@@ -111,6 +113,7 @@ class MotionMatchingModel(Estimator):
 
     cutoff_hz: float = param(3.0, float, 0.01, 1000.0, unit="Hz",
                              help="low-pass cutoff separating tilt from dynamics")
+    input_lowpass_hz: float = param(None, declaration=INPUT_LOWPASS)
     dynamic_scale: float = param(1.0, float, 0.0, 1000.0, help="weight of the dynamic residual")
     raw_scale: float = param(1.0, float, 0.0, 1000.0, help="weight of the standardized reading")
     window: float = param(0.0, declaration=WINDOW)
@@ -148,6 +151,8 @@ class MotionMatchingModel(Estimator):
         "index_starts": Array("int64", ("L1",)),
         **ROOT_ARRAYS,
     }
+    #: Files written before the input stage had none.
+    added_params = {"input_lowpass_hz": None}
     #: The arrays every part of a :class:`~.parts.PartsModel` shares (stored once).
     shared_arrays = ("take_lengths", *ROOT_ARRAYS)
 
@@ -156,7 +161,8 @@ class MotionMatchingModel(Estimator):
         return FeatureExtractor(fps=self.fps_, cutoff_hz=self.cutoff_hz,
                                 dynamic_scale=self.dynamic_scale, window=self.window,
                                 stride=self.stride, raw_scale=self.raw_scale,
-                                channel_mean=self.c_mean_, channel_scale=self.c_scale_)
+                                channel_mean=self.c_mean_, channel_scale=self.c_scale_,
+                                input_stage=InputStage.of(self.input_lowpass_hz, self.fps_))
 
     def _fit(self, data):
         """Learn from the readings ``data.c (n, C) g``, poses ``data.q (n, 4K)`` and take ids

@@ -18,9 +18,10 @@ as a whole here, looking ahead:
 
 The solve is deterministic (the same take gives the same numbers) but not the live output:
 ``solve_take(..., causal=True)`` (:mod:`mocap_core.solve`) gives that. Speed: the features of
-every part come from one low-pass of the readings (:func:`~.features.lowpass_take`), the
-network runs by BLAS (:meth:`~.learned.PoseNetwork.take_poses`) in a second thread while this
-one searches the candidates, block after block.
+every part come from one input stage and low-pass of the readings
+(:func:`~.features.lowpass_take`), the network runs by BLAS
+(:meth:`~.learned.PoseNetwork.take_poses`) in a second thread while this one searches the
+candidates, block after block.
 """
 
 from concurrent.futures import ThreadPoolExecutor
@@ -143,26 +144,32 @@ class GuidedTakeSolver:
 
 
 class TakeReadings:
-    """A take's sensor frames ``(n, C)`` g cleaned (:func:`~.features.cleaned_readings`) and
-    their causal low-pass (:func:`~.features.lowpass_take`) by cutoff, computed once for every
-    part and network that reads them."""
+    """A take's sensor frames ``(n, C)`` g cleaned (:func:`~.features.cleaned_readings`), through
+    each reader's input stage (:meth:`~.features.FeatureExtractor.prepared`) and their causal
+    low-pass (:func:`~.features.lowpass_take`) by cutoff, computed once for every part and
+    network that reads them."""
 
     def __init__(self, frames):
         self.cleaned = cleaned_readings(frames)
         self.n = len(self.cleaned)
+        self._prepared = {}
         self._low = {}
 
     def lowpassed(self, extractor, sensors=None):
-        """``(cleaned, low)`` ``(n, 3 s)`` of the channels of ``sensors`` (None: every one) at
-        ``extractor``'s cutoff."""
-        key = (extractor.cutoff_hz, extractor.fps)
+        """``(readings, low)`` ``(n, 3 s)`` of the channels of ``sensors`` (None: every one):
+        the readings through ``extractor``'s input stage and their low-pass at its cutoff."""
+        stage = None if extractor.input_stage is None else extractor.input_stage.key
+        if stage not in self._prepared:
+            self._prepared[stage] = extractor.prepared(self.cleaned)
+        readings = self._prepared[stage]
+        key = (stage, extractor.cutoff_hz, extractor.fps)
         if key not in self._low:
-            self._low[key] = lowpass_take(extractor.b, extractor.a, self.cleaned)
+            self._low[key] = lowpass_take(extractor.b, extractor.a, readings)
         low = self._low[key]
         if sensors is None:
-            return self.cleaned, low
+            return readings, low
         channels = channels_of(sensors)
-        return self.cleaned[:, channels], low[:, channels]
+        return readings[:, channels], low[:, channels]
 
 
 class ChunkedPoses:

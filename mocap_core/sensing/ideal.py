@@ -47,7 +47,7 @@ def _device_stream(motion_times, force, duration, device, rng):
 
 
 def simulate_streams(motion, layout, seed, devices=None, lowpass_hz=LOWPASS_HZ,
-                     differentiation_fps=None):
+                     differentiation_fps=None, stencil="central"):
     """Raw device streams of the ``layout``'s sensors on ``motion``: list of S
     :class:`~.physics.SensorStream`.
 
@@ -57,14 +57,15 @@ def simulate_streams(motion, layout, seed, devices=None, lowpass_hz=LOWPASS_HZ,
     given white noise (``noise_g``), clipped at the range and quantized
     (:meth:`DeviceModel.digitize`); packets are lost with ``drop_probability`` (but a stream keeps
     at least its first packet: a take of one frame loses no sensor). ``devices``: one
-    :class:`DeviceModel` per sensor (None: :meth:`SensorLayout.device_models`); ``lowpass_hz``
-    and ``differentiation_fps``: how :func:`specific_force` differentiates. Deterministic in
-    ``seed`` (each sensor draws from its own child of ``numpy.random.SeedSequence(seed)``).
+    :class:`DeviceModel` per sensor (None: :meth:`SensorLayout.device_models`); ``lowpass_hz``,
+    ``differentiation_fps`` and ``stencil``: how :func:`specific_force` differentiates.
+    Deterministic in ``seed`` (each sensor draws from its own child of
+    ``numpy.random.SeedSequence(seed)``).
     """
     devices = layout.device_models() if devices is None else list(devices)
     if len(devices) != len(layout.sensors):
         raise ValueError(f"{len(devices)} device models for {len(layout.sensors)} sensors")
-    force = specific_force(motion, layout, lowpass_hz, differentiation_fps)
+    force = specific_force(motion, layout, lowpass_hz, differentiation_fps, stencil)
     seeds = np.random.SeedSequence(seed).spawn(len(devices))
     generators = [np.random.default_rng(s) for s in seeds]
     return [
@@ -78,9 +79,9 @@ def simulate_readings(motion, layout, seed, fps=60.0, **options):
 
     THE simulation shared by the database, the evaluation, the ``simulate`` command and the
     simulated source: :func:`simulate_streams` (given ``options``: ``devices``, ``lowpass_hz``,
-    ``differentiation_fps``; none for the project's own simulation) through the snapshot buffer
-    (:func:`sync.resample_streams`) at the frame times ``k / fps``, ``n`` being the number of
-    frames of ``motion.resample(fps)`` (frame k pairs with that pose).
+    ``differentiation_fps``, ``stencil``; none for the project's own simulation) through the
+    snapshot buffer (:func:`sync.resample_streams`) at the frame times ``k / fps``, ``n`` being the
+    number of frames of ``motion.resample(fps)`` (frame k pairs with that pose).
     """
     n_frames = motion.resample(fps).n_frames
     streams = simulate_streams(motion, layout, seed, **options)

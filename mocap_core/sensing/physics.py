@@ -21,6 +21,11 @@ GRAVITY = 9.81
 GRAVITY_VECTOR = np.array([0.0, -GRAVITY, 0.0])
 #: Zero-phase low-pass of the sensor trajectories before they are differentiated, Hz.
 LOWPASS_HZ = 10.0
+#: The second-difference stencils of :func:`acceleration`: ``"central"`` (``np.gradient``
+#: twice, ``(x[t+2] - 2 x[t] + x[t-2]) / (2 dt)^2`` inside, the project's), ``"three_point"``
+#: (``(x[t+1] - 2 x[t] + x[t-1]) / dt^2``, the ends repeated: twice the bandwidth, what a
+#: differentiator without smoothing gives).
+STENCILS = ("central", "three_point")
 
 
 @dataclass(frozen=True, eq=False)
@@ -45,12 +50,13 @@ def sensor_trajectories(motion, layout):
             quat.multiply(bone_orientation, mounting))
 
 
-def acceleration(positions, fps, lowpass_hz=LOWPASS_HZ, differentiation_fps=None):
+def acceleration(positions, fps, lowpass_hz=LOWPASS_HZ, differentiation_fps=None,
+                 stencil="central"):
     """Second time derivative of ``positions (F, ...)`` m sampled at ``fps`` Hz: ``(F, ...)``
     m/s^2 (zeros for fewer than 3 frames).
 
     The positions are low-passed at ``lowpass_hz`` with zero phase (None: not at all) and
-    differentiated twice by central differences (``np.gradient``). With ``differentiation_fps``
+    differentiated twice by the ``stencil`` (:data:`STENCILS`). With ``differentiation_fps``
     below ``fps`` this happens on the positions linearly interpolated at that rate (coarser
     differences smooth more), and the result is interpolated back to the frame times.
     """
@@ -65,9 +71,19 @@ def acceleration(positions, fps, lowpass_hz=LOWPASS_HZ, differentiation_fps=None
     rate = differentiation_fps if coarse else fps
     sampled = _interpolate_rows(times, positions, grid) if coarse else positions
     smooth = lowpass_zero_phase(sampled, rate, lowpass_hz)
-    dt = 1.0 / rate
-    second = np.gradient(np.gradient(smooth, dt, axis=0), dt, axis=0)
+    second = _second_difference(smooth, 1.0 / rate, stencil)
     return _interpolate_rows(grid, second, times) if coarse else second
+
+
+def _second_difference(x, dt, stencil):
+    """The second derivative ``(m, ...)`` of ``x (m >= 3, ...)`` sampled every ``dt`` s by
+    ``stencil`` (:data:`STENCILS`)."""
+    if stencil == "central":
+        return np.gradient(np.gradient(x, dt, axis=0), dt, axis=0)
+    if stencil != "three_point":
+        raise ValueError(f"stencil must be one of {STENCILS}, got {stencil!r}")
+    inner = (x[2:] - 2.0 * x[1:-1] + x[:-2]) / (dt * dt)
+    return np.concatenate([inner[:1], inner, inner[-1:]])
 
 
 def _interpolate_rows(times, values, at):
@@ -85,15 +101,16 @@ def in_sensor_frame(acceleration_world, orientations):
     return quat.rotate(quat.conjugate(orientations), force) / GRAVITY
 
 
-def specific_force(motion, layout, lowpass_hz=LOWPASS_HZ, differentiation_fps=None):
+def specific_force(motion, layout, lowpass_hz=LOWPASS_HZ, differentiation_fps=None,
+                   stencil="central"):
     """Ideal readings of the ``layout``'s sensors on ``motion``: ``(F, S, 3) float64`` g.
 
     Per sensor, its world position (:func:`sensor_trajectories`) is low-passed at
     ``lowpass_hz`` with zero phase (mocap positions differentiated twice are dominated by
     capture noise; None: no filter) and differentiated twice (:func:`acceleration`, at
-    ``differentiation_fps`` if given, else at the motion's rate), and the specific force is
-    expressed in the sensor frame (:func:`in_sensor_frame`).
+    ``differentiation_fps`` if given, else at the motion's rate, by ``stencil``), and the
+    specific force is expressed in the sensor frame (:func:`in_sensor_frame`).
     """
     positions, orientations = sensor_trajectories(motion, layout)
-    world = acceleration(positions, motion.fps, lowpass_hz, differentiation_fps)
+    world = acceleration(positions, motion.fps, lowpass_hz, differentiation_fps, stencil)
     return in_sensor_frame(world, orientations)
