@@ -31,7 +31,10 @@ validation takes 12.15 (``parts`` 13.62, the mean pose 22.45: 0.54 of it), in 5-
 cross-validation over the 75 non-test takes 12.16 ± 0.05 (``parts`` 13.50, the mean pose 21.28:
 0.57 of it), jitter 0.47 and 0.53 of the ground truth's, output best matching the truth 1 frame
 after it. The defaults are the research prototype's best on validation and cross-validation
-(README, "what was tried").
+(README, "what was tried"). Those figures predate the input stage and the copies strapped along
+the bones at two bandwidths, which make readings of other bandwidths and strap positions cost at
+most 4.7 % more, for 12.31 on the validation takes read by the project's simulation, Live
+(docs/robustness.md).
 """
 
 from dataclasses import dataclass
