@@ -272,27 +272,26 @@ def best_path_costs(candidates, costs, n, switch_cost):
     forward = np.full(count + 1, np.inf)  # cheapest path up to and through the candidate
     backward = np.full(count + 1, np.inf)  # cheapest path from the candidate on, its own cost in
     bounds = candidates.bounds.tolist()
-    best = -switch_cost
-    for t in range(n):
-        lo, hi = bounds[t], bounds[t + 1]
-        if lo == hi:
-            continue
-        value = forward[previous[lo:hi]]
-        np.minimum(value, best + switch_cost, out=value)
-        value += padded[lo:hi]
-        forward[lo:hi] = value
-        best = smallest(value)
-    best = -switch_cost
-    for t in range(n - 1, -1, -1):
-        lo, hi = bounds[t], bounds[t + 1]
-        if lo == hi:
-            continue
-        value = backward[following[lo:hi]]
-        np.minimum(value, best + switch_cost, out=value)
-        value += padded[lo:hi]
-        backward[lo:hi] = value
-        best = smallest(value)
+    _sweep(forward, range(n), previous, bounds, padded, switch_cost)
+    _sweep(backward, range(n - 1, -1, -1), following, bounds, padded, switch_cost)
     return forward[:count] + backward[:count] - costs
+
+
+def _sweep(total, frames, links, bounds, padded, switch_cost):
+    """One pass of :func:`best_path_costs` over ``frames`` in their order: each candidate's
+    ``total`` becomes its emission ``padded`` plus the cheaper of going on from its ``links``
+    neighbour (the candidate of the frame before on its track) and switching from the cheapest
+    candidate of that frame (``switch_cost`` more); ``bounds``: each frame's candidate range."""
+    best = -switch_cost
+    for t in frames:
+        lo, hi = bounds[t], bounds[t + 1]
+        if lo == hi:
+            continue
+        value = total[links[lo:hi]]
+        np.minimum(value, best + switch_cost, out=value)
+        value += padded[lo:hi]
+        total[lo:hi] = value
+        best = smallest(value)
 
 
 def cheapest(candidates, totals, n, n_blend, temperature):
