@@ -128,3 +128,30 @@ def test_recording_a_simulated_take_to_its_end(tmp_path, small_files):
     result = mocap("devices", "record", "--simulate", small_files["bvh"], "-o", out)
     assert_succeeded(result)
     assert read_sensor_csv(out).n_frames == 65 and "wrote 65 frames" in result.stdout
+
+
+class TickingClock(FakeClock):
+    """A clock that moves ``step`` s on at every reading (the take runs on while the recorder
+    asks its questions)."""
+
+    def __init__(self, step):
+        super().__init__(10.0)
+        self.step = step
+
+    def __call__(self):
+        self.t += self.step
+        return self.t
+
+
+@pytest.mark.parametrize("step", [0.002, 0.003, 0.007, 0.009, 0.011])
+def test_a_replay_s_last_frame_is_written_when_it_arrives_during_a_poll(tmp_path, step):
+    # ``step`` s a reading of the clock: the replay's end passes between the recorder's reading
+    # of the frames and its asking whether the replay is over (each of these steps lost the
+    # last frame before the recorder asked first)
+    source_path, out = tmp_path / "source.csv", tmp_path / "take.csv"
+    write_take(source_path, n=30)
+    with ReplaySource(source_path, realtime=True, clock=TickingClock(step)) as source:
+        recorder = Recorder(source, out)
+        while recorder.poll():
+            pass
+    assert recorder.frames_written == 30 and read_sensor_csv(out).n_frames == 30

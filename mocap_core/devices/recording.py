@@ -55,6 +55,21 @@ class Recorder:
         returns True while recording."""
         if self.done:
             return False
+        # asked before the frames are read, so that a replay's last frame, arriving between the
+        # two, is still written
+        finished = self.source.finished
+        if not self._write_arrived():
+            self.close()
+            return False
+        self.writer.flush_if_due()
+        if finished:
+            self.close()
+            return False
+        return True
+
+    def _write_arrived(self):
+        """Write the frames that arrived since the last one written; False once ``seconds``
+        of the take are written."""
         for frame in self.source.frames_after(-1 if self._last_index is None else self._last_index):
             if self._last_index is not None and frame.index > self._last_index + 1:
                 self.frames_missed += frame.index - self._last_index - 1
@@ -65,14 +80,9 @@ class Recorder:
                     continue
                 self._t0 = frame.time
             if self.seconds is not None and frame.time - self._t0 >= self.seconds - 1e-9:
-                self.close()
                 return False
             self.writer.write(frame.time - self._t0, frame.values)
             self.frames_written += 1
-        self.writer.flush_if_due()
-        if self.source.finished:
-            self.close()
-            return False
         return True
 
     def start(self):
