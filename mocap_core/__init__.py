@@ -46,7 +46,8 @@ The public API (what scripts and the Blender add-on use; everything else is inte
   :class:`SimulatedSource`, :class:`SensorAssignment`, :class:`RemoteScan`), :class:`Mounting`,
   calibration and training as a host runs them (:class:`CalibrationRun`, :class:`TrainingJob`:
   its progress per take, stage and epoch; :func:`form_params`, :func:`speed_probe` and
-  :func:`expected_seconds`: how long a training takes here).
+  :func:`expected_seconds`: how long a training takes here), and a training job in this process
+  (:class:`TrainingSpec`, checked by the job's schema, run by :func:`train`).
 
 Importing the package imports nothing (each name is loaded on first use), and every name above
 needs numpy only to import, so ``import mocap_core`` stays light inside Blender.
@@ -122,6 +123,7 @@ _EXPORTS = {
     "step_at": ".calibration.routine", "guided_routine": ".calibration.routine",
     "strapping_words": ".calibration.wording", "CalibrationRun": ".calibration.run",
     "step_text": ".calibration.run", "TrainingJob": ".training.progress",
+    "TrainingSpec": ".training.job", "train": ".training.job",
     "stage_shares": ".training.progress", "none_toggle": ".training.options",
     "form_params": ".training.options", "speed_probe": ".training.estimate",
     "expected_seconds": ".training.estimate",

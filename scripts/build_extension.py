@@ -344,8 +344,7 @@ def stage_package(staging, manifest_text, wheels_dir, wheel_files, model=None, i
 TRAINING_MODULES = textwrap.dedent('''
     import json, sys, tempfile
     from pathlib import Path
-    from mocap_core import DEFAULT_METHOD, cmu_index
-    from mocap_core.training.job import TrainingSpec, train
+    from mocap_core import DEFAULT_METHOD, TrainingSpec, cmu_index, train
     takes = [str(i.path) for i in sorted(cmu_index(), key=lambda i: i.frames)[:2]]
     with tempfile.TemporaryDirectory() as folder:
         spec = TrainingSpec(inputs=takes, method=DEFAULT_METHOD, output=str(Path(folder) / "m.npz"),
