@@ -7,20 +7,24 @@ Two protocols, both on the takes of ``mocap_core/data/splits.json`` outside its 
   perturbed by that seed);
 - ``--folds K``: K-fold cross-validation over the train + validation takes (take i is in fold
   ``i % K``): each fold's takes are synthesized by a model trained on all the others. Slower,
-  but every one of the 33 takes is held out once, so the figures are steadier than the five
-  short validation takes.
+  but every one of the 75 takes is held out once, so the figures are steadier than the nine
+  validation takes.
 
 Every model runs through its default online synthesizer (``model.synthesizer()``, a new one
-per take), frame by frame. Printed per variant: body joint-angle error (deg, mean geodesic error
-over all joints but the root, pooled over frames and seeds), jitter ratio (pooled mean third
-difference of joint positions, synthesized / ground truth), output lag (the shift in frames,
-0..8, at which the output best matches the truth: 0 = no delay), and per-frame ``step`` cost
-(median / p99 ms, on whatever else the machine is running).
+per take), frame by frame; with ``--offline`` each take is solved as a whole instead, as
+``synthesize`` and ``evaluate`` solve it (``solve_take``: the offline solve of ``guided``,
+``parts`` and ``match``, the causal synthesizer of the others). Printed per variant: body
+joint-angle error (deg, mean geodesic error over all joints but the root, pooled over frames and
+seeds), jitter ratio (pooled mean third difference of joint positions, synthesized / ground
+truth), output lag (the shift in frames, 0..8, at which the output best matches the truth: 0 =
+no delay), and the cost per frame (median / p99 ms of ``step``; with ``--offline``, of the
+whole take's solve divided by its frames, over the takes), on whatever else the machine is
+running.
 
 Usage::
 
     python scripts/tune_methods.py [--grid quick|full] [--seeds 2001 2002 2003] [--folds K]
-        [--json out.json] [--cache DIR] [--only LABEL_SUBSTRING ...]
+        [--offline] [--json out.json] [--cache DIR] [--only LABEL_SUBSTRING ...]
     python scripts/tune_methods.py --benchmark [--cache DIR]
 
 ``--cache`` keeps the simulated training databases between runs. ``--benchmark`` fits the
@@ -37,10 +41,10 @@ from pathlib import Path
 
 import numpy as np
 
-from mocap_core import (DEFAULT_COPIES, Database, body_angle_error, build_database, check_outputs,
-                        create_model, guarded, joint_angle_error, load_test_takes, method_of,
-                        pose_positions, root_column, split_take_paths, third_difference_norms,
-                        write_text)
+from mocap_core import (DEFAULT_COPIES, Database, ModelPackage, body_angle_error, build_database,
+                        check_outputs, create_model, guarded, joint_angle_error, load_test_takes,
+                        method_of, pose_positions, root_column, solve_take, split_take_paths,
+                        third_difference_norms, write_text)
 
 MAX_LAG = 8
 #: The frame rate the per-frame figures of the grid refer to, Hz.
@@ -157,18 +161,15 @@ def fold_protocol(cache, seeds, folds):
     return protocol
 
 
-def score(model, database, sets):
-    """Raw figures of a fitted ``model`` on held-out ``sets`` (see :func:`held_out_sets`)."""
+def score(model, database, sets, offline=False):
+    """Raw figures of a fitted ``model`` on held-out ``sets`` (see :func:`held_out_sets`),
+    frame by frame through its synthesizer, or each take solved as a whole (``offline``)."""
     root = root_column(database.skeleton, database.joint_names)
     errors, jitters, truth_jitters, step_ms = [], [], [], []
     lag_errors = np.zeros(MAX_LAG + 1)
     for _, readings, truth in sets:
-        synthesizer = model.synthesizer()
-        out = np.empty(truth.shape)
-        for i, frame in enumerate(readings):
-            start = time.perf_counter()
-            out[i] = synthesizer.step(frame)
-            step_ms.append(1e3 * (time.perf_counter() - start))
+        out = (whole_take(model, database, readings, step_ms) if offline
+               else frame_by_frame(model, readings, step_ms))
         errors.append(body_angle_error(joint_angle_error(out, truth), root))
         jitters.append(third_difference_norms(
             pose_positions(database.skeleton, database.joint_names, out)))
@@ -179,6 +180,31 @@ def score(model, database, sets):
                 joint_angle_error(out[lag:], truth[:len(truth) - lag]), root).sum()
     return {"errors": errors, "jitters": jitters, "truth_jitters": truth_jitters,
             "lag_errors": lag_errors, "step_ms": step_ms}
+
+
+def frame_by_frame(model, readings, step_ms):
+    """The poses ``(n, 4K)`` of ``readings (n, C)`` g by a new synthesizer of ``model``, frame
+    by frame; each ``step``'s ms appended to ``step_ms``."""
+    synthesizer = model.synthesizer()
+    out = np.empty((len(readings), model.n_outputs_))
+    for i, frame in enumerate(readings):
+        start = time.perf_counter()
+        out[i] = synthesizer.step(frame)
+        step_ms.append(1e3 * (time.perf_counter() - start))
+    return out
+
+
+def whole_take(model, database, readings, step_ms):
+    """The poses ``(n, 4K)`` of the take ``readings (n, C)`` g solved as a whole
+    (``solve_take``) by ``model`` fitted on ``database``; the solve's ms per frame appended to
+    ``step_ms``."""
+    package = ModelPackage(model=model, skeleton=database.skeleton,
+                           joint_names=list(database.joint_names), layout=database.layout,
+                           fps=database.fps, rest_root_position=np.zeros(3))
+    start = time.perf_counter()
+    poses = solve_take(package, readings).poses
+    step_ms.append(1e3 * (time.perf_counter() - start) / max(1, len(readings)))
+    return poses
 
 
 def summary(parts):
@@ -226,6 +252,9 @@ def main(argv=None):
     parser.add_argument("--seeds", type=int, nargs="+", default=[2001, 2002, 2003])
     parser.add_argument("--folds", type=int, default=0,
                         help="cross-validate over the train + validation takes in this many folds")
+    parser.add_argument("--offline", action="store_true",
+                        help="solve each held-out take as a whole (as synthesize and evaluate "
+                             "do), not frame by frame")
     parser.add_argument("--json", type=Path, help="write the table as JSON here")
     parser.add_argument("--force", action="store_true", help="overwrite the --json file")
     parser.add_argument("--cache", help="folder to keep the training database in")
@@ -249,7 +278,8 @@ def main(argv=None):
     for label, model in variants(args.grid):
         if args.only and not any(part in label for part in args.only):
             continue
-        parts = [score(model.fit(database), database, sets) for database, sets in protocol]
+        parts = [score(model.fit(database), database, sets, args.offline)
+                 for database, sets in protocol]
         row = {"variant": label, "method": method_of(model), "params": model.get_params(),
                **summary(parts)}
         rows.append(row)
