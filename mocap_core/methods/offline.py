@@ -21,10 +21,12 @@ The solve is deterministic (the same take gives the same numbers) but not the li
 every part come from one input stage and low-pass of the readings
 (:func:`~.features.lowpass_take`), the network runs by BLAS
 (:meth:`~.learned.PoseNetwork.take_poses`) in a second thread while this one searches every
-part's candidates (which need no prior), then solves the paths block after block.
+part's candidates (which need no prior); then this thread computes, from the last, the chunks of
+the network that the second has not begun, and solves the paths block after block.
 """
 
 from concurrent.futures import ThreadPoolExecutor
+from functools import partial
 
 import numpy as np
 
@@ -121,9 +123,9 @@ class GuidedTakeSolver:
                   for start in range(0, readings.n, NETWORK_CHUNK)]
         with ThreadPoolExecutor(1, thread_name_prefix="offline") as worker, \
                 single_threaded_blas():
-            pending = [worker.submit(self._network_poses, extractor, features, start, stop)
-                       for start, stop in chunks]
-            prior = ChunkedPoses(chunks, pending)
+            compute = partial(self._network_poses, extractor, features)
+            prior = ChunkedPoses(chunks, [worker.submit(compute, start, stop)
+                                          for start, stop in chunks], compute)
             matched_poses, matched = self.matcher.matched_poses(readings, prior, progress)
             ahead = prior.poses(0, readings.n)
         poses = mix_poses(self._root_free(matched_poses), ahead,
@@ -176,19 +178,33 @@ class TakeReadings:
 
 
 class ChunkedPoses:
-    """Poses computed chunk by chunk in another thread: ``chunks`` ``[(start, stop)]`` and
-    their futures ``pending``; :meth:`poses` waits for the chunks it needs."""
+    """Poses computed chunk by chunk in another thread: ``chunks`` ``[(start, stop)]``, their
+    futures ``pending`` and the function ``compute(start, stop) -> (stop - start, 4K)`` they
+    run. :meth:`poses` computes the chunks it needs that the other thread has not begun itself
+    (the last first, while the other thread goes on from the first), and waits for the rest:
+    the same numbers whichever thread computes a chunk."""
 
-    def __init__(self, chunks, pending):
+    def __init__(self, chunks, pending, compute):
         self.chunks = chunks
         self.pending = pending
+        self.compute = compute
+        self._done = {}
 
     def poses(self, first, last):
         """The poses ``(last - first, 4K)`` of frames ``first:last``."""
-        parts = [future.result()[max(first, start) - start:min(last, stop) - start]
-                 for (start, stop), future in zip(self.chunks, self.pending)
-                 if start < last and stop > first]
+        needed = [k for k, (start, stop) in enumerate(self.chunks)
+                  if start < last and stop > first]
+        for k in reversed(needed):
+            if k not in self._done and self.pending[k].cancel():
+                self._done[k] = self.compute(*self.chunks[k])
+        parts = [self._chunk(k)[max(first, self.chunks[k][0]) - self.chunks[k][0]:
+                                min(last, self.chunks[k][1]) - self.chunks[k][0]]
+                 for k in needed]
         return np.concatenate(parts)
+
+    def _chunk(self, k):
+        """Chunk ``k``'s poses, from this thread or the other."""
+        return self._done[k] if k in self._done else self.pending[k].result()
 
     __call__ = poses
 
