@@ -87,10 +87,11 @@ class GuidedModel(Estimator):
     The offline solve's look-ahead network (:mod:`.offline`): ``ahead_members`` networks of the
     same shape, each trained ``ahead_epochs`` passes, on windows centred on the frame reaching
     ``ahead_reach`` seconds each way, entries ``ahead_stride`` apart (zero-phase features,
-    :class:`~.features.LookaheadExtractor`), to the pose of the frame itself. Six members of
-    four epochs were chosen on the validation takes (offline body angle 11.06 deg, against 11.19
-    with three of three, 11.13 with three of eight, 11.00 with six of eight at twice their
-    training time); a member costs the offline solve's second thread about 0.02 ms a frame.
+    :class:`~.features.LookaheadExtractor`), to the pose of the frame itself. Four members of
+    six epochs were chosen on the validation takes (offline body angle 11.06 deg, against 11.19
+    with three of three, 11.13 with three of eight, 11.06 with six of four, 11.00 with six of
+    eight at twice the training time); each member costs the offline solve about 0.02 ms a
+    frame of one core.
     Learned: ``c_mean_``, ``c_scale_`` (C,) g; ``root_joint_ (1,) int64`` the skeleton root's
     joint index (-1: not a model joint); the network arrays ``pos_*`` and ``rot_*``
     (:func:`~.learned.stage_arrays`), the look-ahead network's ``ahead_pos_*`` and
@@ -119,8 +120,8 @@ class GuidedModel(Estimator):
     parts_params: dict = param(None, dict, optional=True, check=_check_parts_params,
                                help="parameters of the part-based matcher")
     seed: int = param(0, int, 0, 2**31 - 1, help="random state of the networks")
-    ahead_members: int = param(6, int, 1, 16, help="look-ahead networks averaged (offline)")
-    ahead_epochs: int = param(4, int, 1, 1000,
+    ahead_members: int = param(4, int, 1, 16, help="look-ahead networks averaged (offline)")
+    ahead_epochs: int = param(6, int, 1, 1000,
                               help="training passes of each look-ahead network")
     ahead_reach: float = param(16 / 60, float, 0.0, 2.0, unit="s",
                                help="how far the look-ahead window reaches each way")
