@@ -4,6 +4,7 @@ guard against bpy 4.5's hang at exit."""
 
 import lzma
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -91,6 +92,14 @@ def _read_only(database):
 
 
 @pytest.hookimpl(tryfirst=True)
+def pytest_configure(config):
+    """Ctrl+C as a terminal gives it: a test run started in the background by a shell inherits
+    SIGINT ignored, which this process and every child it starts would keep (an ignored signal
+    survives exec; a handler does not), and the Ctrl+C tests would see nothing arrive."""
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def pytest_collection_modifyitems(config, items):
     """Mark every test of a ``tests/test_addon_*.py`` module ``bpy`` (they test the add-on in
     the bpy module), before ``-m`` selects."""

@@ -187,12 +187,6 @@ def test_ctrl_c_while_the_output_is_written_keeps_the_old_file(tmp_path, small_f
     assert returncode == 130 and err.strip() == "interrupted", err
 
 
-def _sigint_as_in_a_terminal():
-    """In the child before it runs: SIGINT's default action, as a command started from a
-    terminal has it (a test run started in the background by a shell inherits it ignored)."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
 def _interrupt_the_write(tmp_path, small_files, n_frames):
     """``synthesize`` of ``n_frames`` frames to ``out.bvh.gz`` over an old file, sent SIGINT
     once its partial file appears -> ``(exit status, stderr)`` with the old file kept and no
@@ -207,8 +201,7 @@ def _interrupt_the_write(tmp_path, small_files, n_frames):
     out.write_bytes(OLD)
     process = subprocess.Popen(
         [sys.executable, "-m", "mocap_core", "synthesize", small_files["mean"], sensors,
-         "-o", out, "--force"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        preexec_fn=_sigint_as_in_a_terminal)
+         "-o", out, "--force"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 600  # a hung child's guard (a busy machine is slow)
     while not list(tmp_path.glob("out.bvh.gz.*.part")) and process.poll() is None:
         assert time.monotonic() < deadline, "no partial file"

@@ -515,13 +515,7 @@ def test_ctrl_c_while_the_commands_are_imported_is_interrupted(monkeypatch, caps
         return real()
 
     monkeypatch.setattr(cli, "build_parser", interrupted_while_importing)
-    # Python's own handler, as a terminal's Python has it (a test run started in the background
-    # by a shell inherits SIGINT ignored)
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        assert cli.main(["info", str(small_files["database"])]) == 130
-        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
-    finally:
-        signal.signal(signal.SIGINT, previous)
+    assert cli.main(["info", str(small_files["database"])]) == 130
     captured = capsys.readouterr()
     assert captured.err == "interrupted\n" and captured.out == ""
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
