@@ -167,8 +167,9 @@ def score(model, database, sets, offline=False):
     root = root_column(database.skeleton, database.joint_names)
     errors, jitters, truth_jitters, step_ms = [], [], [], []
     lag_errors = np.zeros(MAX_LAG + 1)
+    package = package_of(model, database) if offline else None
     for _, readings, truth in sets:
-        out = (whole_take(model, database, readings, step_ms) if offline
+        out = (whole_take(package, readings, step_ms) if offline
                else frame_by_frame(model, readings, step_ms))
         errors.append(body_angle_error(joint_angle_error(out, truth), root))
         jitters.append(third_difference_norms(
@@ -194,13 +195,17 @@ def frame_by_frame(model, readings, step_ms):
     return out
 
 
-def whole_take(model, database, readings, step_ms):
+def package_of(model, database):
+    """The :class:`ModelPackage` of ``model`` fitted on ``database``, for ``solve_take``."""
+    return ModelPackage(model=model, skeleton=database.skeleton,
+                        joint_names=list(database.joint_names), layout=database.layout,
+                        fps=database.fps, rest_root_position=np.zeros(3))
+
+
+def whole_take(package, readings, step_ms):
     """The poses ``(n, 4K)`` of the take ``readings (n, C)`` g solved as a whole
-    (``solve_take``) by ``model`` fitted on ``database``; the solve's ms per frame appended to
+    (``solve_take``) by the model of ``package``; the solve's ms per frame appended to
     ``step_ms``."""
-    package = ModelPackage(model=model, skeleton=database.skeleton,
-                           joint_names=list(database.joint_names), layout=database.layout,
-                           fps=database.fps, rest_root_position=np.zeros(3))
     start = time.perf_counter()
     poses = solve_take(package, readings).poses
     step_ms.append(1e3 * (time.perf_counter() - start) / max(1, len(readings)))
