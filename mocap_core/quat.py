@@ -20,20 +20,23 @@ def identity(shape=()):
 
 
 def multiply(q1, q2):
-    """Hamilton product ``q1 * q2`` (apply ``q2`` first, then ``q1``): ``(..., 4)``."""
+    """Hamilton product ``q1 * q2`` (apply ``q2`` first, then ``q1``): ``(..., 4)``.
+
+    Written into one output array component by component (no ``moveaxis``/``stack``: a live
+    tick makes a dozen products of a few quaternions, where numpy's per-call cost is most of
+    the time)."""
     q1 = np.asarray(q1, dtype=np.float64)
     q2 = np.asarray(q2, dtype=np.float64)
-    w1, x1, y1, z1 = np.moveaxis(q1, -1, 0)
-    w2, x2, y2, z2 = np.moveaxis(q2, -1, 0)
-    return np.stack(
-        [
-            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-        ],
-        axis=-1,
-    )
+    if q1.shape[-1:] != (4,) or q2.shape[-1:] != (4,):
+        raise ValueError(f"quaternions have 4 numbers, not {q1.shape[-1:]} and {q2.shape[-1:]}")
+    w1, x1, y1, z1 = q1[..., 0], q1[..., 1], q1[..., 2], q1[..., 3]
+    w2, x2, y2, z2 = q2[..., 0], q2[..., 1], q2[..., 2], q2[..., 3]
+    out = np.empty(np.broadcast_shapes(q1.shape, q2.shape))
+    out[..., 0] = w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2
+    out[..., 1] = w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2
+    out[..., 2] = w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2
+    out[..., 3] = w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2
+    return out
 
 
 def conjugate(q):
@@ -89,8 +92,23 @@ def rotate(q, v):
     v = np.asarray(v, dtype=np.float64)
     w = q[..., :1]
     u = q[..., 1:]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    t = 2.0 * cross(u, v)
+    return v + w * t + cross(u, t)
+
+
+def cross(a, b):
+    """Cross products of ``a, b (..., 3)`` float64 (broadcast) -> ``(..., 3)``: the numbers
+    ``np.cross`` gives, at less than half its cost on a few vectors (it moves axes and checks
+    shapes on every call)."""
+    if a.shape[-1:] != (3,) or b.shape[-1:] != (3,):
+        raise ValueError(f"vectors have 3 numbers, not {a.shape[-1:]} and {b.shape[-1:]}")
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a1 * b2 - a2 * b1
+    out[..., 1] = a2 * b0 - a0 * b2
+    out[..., 2] = a0 * b1 - a1 * b0
+    return out
 
 
 def about_axis(axis, angle):

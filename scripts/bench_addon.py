@@ -33,8 +33,8 @@ from repo_package import import_repository_package
 def parse_args(argv):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--model", type=Path, default=None, help="model file to benchmark")
-    parser.add_argument("--method", default="match", help="method to train without --model "
-                        "(default match, the product default)")
+    parser.add_argument("--method", default=None, help="method to train without --model "
+                        "(default: the product's default method)")
     parser.add_argument("--takes", type=int, default=6, help="embedded takes to train on")
     parser.add_argument("--ticks", type=int, default=600, help="live ticks to time")
     parser.add_argument("--bake-frames", type=int, default=10_000, help="frames to bake")
@@ -48,9 +48,9 @@ def parse_args(argv):
 def trained_package(args, folder):
     """The model package to benchmark, its file, and the sensor CSV of a take it was not
     trained on."""
-    from lowcost_mocap.mocap_core import (build_database, cmu_index, fit_package, load_model,
-                                          read_take, save_model, simulate_readings,
-                                          write_sensor_csv)
+    from lowcost_mocap.mocap_core import (DEFAULT_METHOD, build_database, cmu_index,
+                                          fit_package, load_model, read_take, save_model,
+                                          simulate_readings, write_sensor_csv)
 
     takes = [info.path for info in sorted(cmu_index(), key=lambda info: info.frames)]
     model_path = args.model
@@ -58,8 +58,9 @@ def trained_package(args, folder):
         started = time.perf_counter()
         database = build_database(takes[:args.takes], progress=False)
         model_path = folder / "bench-model.npz"
-        save_model(model_path, fit_package(args.method, database))
-        print(f"trained {args.method} on {args.takes} takes ({database.n_frames} frames) in "
+        method = args.method or DEFAULT_METHOD
+        save_model(model_path, fit_package(method, database))
+        print(f"trained {method} on {args.takes} takes ({database.n_frames} frames) in "
               f"{time.perf_counter() - started:.1f} s")
     package = load_model(model_path)
     motion, _ = read_take(takes[args.takes + 2])

@@ -133,3 +133,19 @@ def test_dots_give_the_numbers_of_a_reduction_along_the_last_axis():
         a = rng.normal(size=shape) * np.exp(rng.normal(scale=5.0, size=shape))
         b = rng.normal(size=shape[-2:] if len(shape) > 2 else shape)
         assert np.array_equal(quat.dots(a, b), np.add.reduce(a * b, axis=-1)), shape
+
+
+def test_cross_gives_numpys_cross_products_broadcast():
+    rng = np.random.default_rng(3)
+    for a_shape, b_shape in [((3,), (3,)), ((3,), (6, 3)), ((4, 1, 3), (1, 5, 3)), ((0, 3), (3,))]:
+        a, b = rng.normal(size=a_shape), rng.normal(size=b_shape)
+        np.testing.assert_allclose(quat.cross(a, b), np.cross(a, b), rtol=1e-15, atol=1e-15)
+
+
+def test_multiply_and_cross_refuse_the_wrong_number_of_components():
+    with pytest.raises(ValueError, match="4 numbers"):
+        quat.multiply(np.ones(3), np.ones(4))
+    with pytest.raises(ValueError, match="4 numbers"):
+        quat.multiply(np.ones((2, 4)), np.ones((2, 5)))
+    with pytest.raises(ValueError, match="3 numbers"):
+        quat.cross(np.ones(4), np.ones(3))
