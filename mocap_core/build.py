@@ -5,6 +5,10 @@ Per take, in the order of the sorted inputs:
 1. ``read_bvh``; the synthetic T-pose frame 0 is dropped when present (see :func:`has_tpose_frame`:
    the root rotation of frame 0 is zero and frame 0 jumps away from the rest of the take; every
    CMU file has one). :func:`read_take` is this step alone (evaluation and sources use it too).
+   For the database, a joint's half-turn twist flips about its bone (the CMU conversion's, on
+   feet) are then turned back (:func:`~.twist_flips.repair_twist_flips`; the frames turned per
+   joint in ``metadata["takes"][i]["twist_flips_repaired"]``); the evaluation's ground truth is
+   read as it is.
 2. The sensor frames: if a sensor CSV with the same stem lies beside the BVH (``take.csv`` next to
    ``take.bvh``), that real synchronized recording is used: it is aligned to the mocap by the fist
    strike (``sync.align_by_strike``, the fist being the joint ``strike_joint``, default
@@ -35,6 +39,7 @@ import numpy as np
 from . import limits
 from .bvh import read_bvh
 from .cleaning import clean_outliers
+from .twist_flips import repair_twist_flips
 from .copies import (COPY_ANGLE_DEG, COPY_BANDWIDTHS, COPY_OFFSET_M, COPY_SEED,
                      COPY_STRAP_RANGE, copy_seed, simulate_copy)
 from .data import action_of, take_stem
@@ -199,9 +204,11 @@ def _take_part(recipe, indexed_path):
     if not same_hierarchy(recipe.skeleton, motion.skeleton):
         raise DatabaseError(f"{path}: joint hierarchy differs from the first take "
                             f"({recipe.first_file}); all takes of a database must share it")
+    motion, flips = repair_twist_flips(motion)
     part, take_meta = _build_take(path, motion, recipe.layout, recipe.joint_names, recipe.fps,
                                   recipe.seed + index, recipe.strike_joint, recipe.simulation)
     take_meta["tpose_dropped"] = dropped
+    take_meta["twist_flips_repaired"] = flips
     return part + (_take_copies(path, recipe, index, part),), take_meta
 
 

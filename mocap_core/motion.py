@@ -90,6 +90,10 @@ class Motion:
                       name=self.name if name is None else name, unit=self.unit,
                       channel_layouts=self.channel_layouts, translations=translations)
 
+    def with_rotations(self, rotations):
+        """This motion with the local rotations ``rotations (F, J, 4)`` wxyz instead."""
+        return self._replace(self.root_positions, rotations, self.translations)
+
     def slice(self, start, stop):
         """Frames ``start`` to ``stop - 1`` (Python slice semantics) as a new Motion."""
         frames = slice(start, stop)
