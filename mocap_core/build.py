@@ -39,7 +39,6 @@ import numpy as np
 from . import limits
 from .bvh import read_bvh
 from .cleaning import clean_outliers
-from .twist_flips import repair_twist_flips
 from .copies import (COPY_ANGLE_DEG, COPY_BANDWIDTHS, COPY_OFFSET_M, COPY_SEED,
                      COPY_STRAP_RANGE, copy_seed, simulate_copy)
 from .data import action_of, take_stem
@@ -54,6 +53,7 @@ from .sensing.catalogue import (DEFAULT_TRAINING_SIMULATION, TRAINING_SIMULATION
                                  simulation_named)
 from .skeleton import default_joint_set
 from .sync import align_by_strike
+from .twist_flips import repair_twist_flips
 from .leg_ik import leg_length
 
 BVH_PATTERNS = ("*.bvh", "*.bvh.gz", "*.bvh.xz")

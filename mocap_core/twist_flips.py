@@ -2,24 +2,27 @@
 
 Some captures turn a joint half a turn about its own bone from one frame to the next, and back
 later: the CMU conversion does it to feet (over the 89 embedded takes, 3.0 % of the left foot's
-frames and 1.6 % of the right foot's, in 01_12, the dances 05_05 and 05_06 and others). The child
-joint stays where it was, so the positions look right, but the joint's rotation is about 180°
-off: a database holding it teaches the models a foot upside down and shows it on a rig.
+frames and 1.6 % of the right foot's, in 01_12, the dances 05_05 and 05_06 and others) and to a
+few thighs (05_05, 05_19). The child joint stays where it was, so the positions look right, but
+the joint's rotation is about 180° off: a database holding it teaches the models a foot upside
+down and shows it on a rig.
 
 A joint's *twist* is the angle (0-180°) of its local rotation about its bone, the direction of
-its first child's offset (joints without a child offset are left alone). In a take where a
-joint's twist jumps by more than :data:`FLIP_JUMP_DEG` from one frame to the next (a flip, not a
-turn), every frame twisted more than 90° from the rest pose gets half a turn about the bone
-(``q * (0, axis)``): the same child position, the twist nearer the rest pose's. A joint that
-turns far but smoothly (a wrist turned palm up) has no such jump and is kept as captured.
+its first child's nonzero offset (joints without one, such as CMU's hands, whose children sit at
+their origin, are left alone). A joint's track is cut where its twist jumps by more than
+:data:`FLIP_JUMP_DEG` from one frame to the next (a flip, not a turn); a piece twisted more than
+:data:`FLIPPED_DEG` from the rest pose, its bone within :data:`MAX_SWING_DEG` of its rest
+direction, gets half a turn about the bone (``q * (0, axis)``): the same child position, the
+twist nearer the rest pose's. A track without such a jump is kept as captured.
 """
 
 import numpy as np
 
 from . import quat
 
-#: A change of twist between two consecutive frames above this (deg) marks a joint's track as
-#: flipping (the flips measured jump 85-175°; smooth motion changes a few degrees a frame).
+#: A change of twist between two consecutive frames above this (deg) cuts a joint's track (at
+#: the edges of the pieces turned back in the 89 embedded takes the twist jumps 83-178°; the
+#: fastest change of a joint never turned back, the right upper arm's, is 59°).
 FLIP_JUMP_DEG = 60.0
 #: A piece of a track twisted more than this (deg) from the rest pose is flipped ...
 FLIPPED_DEG = 90.0
@@ -49,7 +52,7 @@ def twist_deg(rotations, axis):
 def swing_deg(rotations, axis):
     """Angle (deg) by which the local rotations ``rotations (n, 4)`` turn the bone ``axis (3,)``
     away from itself (where it is small, the twist about it is well defined)."""
-    moved = quat.rotate(rotations, np.broadcast_to(axis, (len(rotations), 3)))
+    moved = quat.rotate(rotations, axis)
     return np.degrees(np.arccos(np.clip(moved @ axis, -1.0, 1.0)))
 
 

@@ -1,6 +1,7 @@
 """Half-turn twist flips of captured feet, turned back in the database build, on real CMU takes:
-01_12's left foot (flipped for 2,388 of its 4,109 frames, its wrists turned far but smoothly) and
-05_05's feet; a take without flips is left as it is."""
+01_12's left foot (flipped for 2,388 of its 4,109 frames; its right hand, turned far, has no bone
+in the skeleton to twist about and is kept) and 05_05's feet; a take without flips is left as it
+is."""
 
 import numpy as np
 import pytest
@@ -37,7 +38,7 @@ def test_turning_back_moves_no_joint(playground):
     assert np.linalg.norm(after - before, axis=-1).max() * 100.0 < 1e-6  # cm
 
 
-def test_smooth_wide_turns_and_unflipped_takes_are_kept(playground):
+def test_joints_without_a_bone_and_takes_without_flips_are_kept(playground):
     motion, repaired, _ = playground
     hand = motion.skeleton.names.index("RightHand")
     np.testing.assert_array_equal(repaired.rotations[:, hand], motion.rotations[:, hand])
